@@ -1,0 +1,110 @@
+"""Averaged slow flow in the Cartesian amplitudes x = (a, m, b, n) (paper eqs. 4.17-4.18).
+
+Krylov-Bogolyubov averaging with ``psi = nu tau``, ``nu = 1 + sigma1/2``::
+
+    C = a cos psi + m sin psi,     C' = nu (-a sin psi + m cos psi)
+    S = b cos psi + n sin psi,     S' = nu (-b sin psi + n cos psi)
+
+Writing the modal equations as ``q'' + nu^2 q = g(q, q', psi)`` the first-order averaged
+equations are (docs/model.md, section 4)::
+
+    a' = -<g_C sin psi>/nu,  m' = <g_C cos psi>/nu,  b' = -<g_S sin psi>/nu,  n' = <g_S cos psi>/nu
+
+where ``<.>`` is the mean over one period of ``psi``.  Every term of ``g`` is a polynomial of
+degree <= 3 in ``x`` times a trigonometric polynomial of degree <= 7 in ``psi``, so the mean is
+computed *exactly* by the trapezoidal rule on 32 points.  The result is a cubic vector field::
+
+    dx/dt = omega L0 x + Omega L1 x + omega N(x)          [1/s]
+
+``L1`` (the Coriolis part, per rad/s of base rate) is kept apart so that a new rate costs
+nothing; every other parameter change rebuilds the three arrays in about a millisecond.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .system import J, ModalSystem
+
+PHASE_POINTS = 32
+#: the 20 cubic monomials x_i x_j x_k, i <= j <= k
+MONOMIALS = tuple(itertools.combinations_with_replacement(range(4), 3))
+_MI = np.array([m[0] for m in MONOMIALS])
+_MJ = np.array([m[1] for m in MONOMIALS])
+_MK = np.array([m[2] for m in MONOMIALS])
+
+
+@dataclass(frozen=True)
+class SlowFlow:
+    """The averaged vector field of one configuration, in physical time.
+
+    Attributes:
+        linear: omega L0 (4x4) [1/s].
+        coriolis: L1 (4x4) [1 per rad of base rotation].
+        cubic: omega N on the 20 monomials of :data:`MONOMIALS` (4x20) [1/s].
+        omega, eta, nu: as in :class:`ModalSystem`.
+    """
+
+    linear: np.ndarray
+    coriolis: np.ndarray
+    cubic: np.ndarray
+    omega: float
+    eta: float
+    nu: float
+    system: ModalSystem
+
+    @classmethod
+    def from_system(cls, system: ModalSystem) -> SlowFlow:
+        nu = system.nu
+        psi = 2.0 * math.pi * np.arange(PHASE_POINTS) / PHASE_POINTS
+        cos, sin = np.cos(psi), np.sin(psi)
+        zero = np.zeros_like(psi)
+        # q = Phi x, q' = nu dPhi x
+        phi = np.array([[cos, sin, zero, zero], [zero, zero, cos, sin]]).transpose(2, 0, 1)
+        dphi = np.array([[-sin, cos, zero, zero], [zero, zero, -sin, cos]]).transpose(2, 0, 1)
+        proj = np.array([[-sin, zero], [cos, zero], [zero, -sin], [zero, cos]]).transpose(
+            2, 0, 1) / nu                                              # (s, 4, 2)
+        minv = system.mass_inverse
+        volt2 = system.voltage_squared_at(psi)
+        eye = np.eye(2)
+        lin_q = nu * nu * eye[None] - np.einsum(
+            "ij,sjk->sik", minv, system.stiffness[None] - system.electrostatic
+            * volt2[:, None, None] * eye[None])
+        lin_dq = -nu * system.damping * minv
+        l0 = np.mean(np.einsum("spi,sij,sja->spa", proj, lin_q, phi)
+                     + np.einsum("spi,ij,sja->spa", proj, lin_dq, dphi), axis=0)
+        l1_dq = -nu * (minv @ (2.0 * system.eta * J))      # per unit Omega/omega
+        l1 = np.mean(np.einsum("spi,ij,sja->spa", proj, l1_dq, dphi), axis=0)
+        tensors = np.array([system.cubic_tensor_at(v) for v in volt2])   # (s, 2,2,2,2)
+        full = -np.einsum("spi,ij,sjklm,ska,slb,smc->pabc", proj, minv, tensors, phi, phi,
+                          phi, optimize=True) / PHASE_POINTS
+        cubic = np.zeros((4, len(MONOMIALS)))
+        for col, mono in enumerate(MONOMIALS):
+            for perm in set(itertools.permutations(mono)):
+                cubic[:, col] += full[(slice(None),) + perm]
+        w = system.omega
+        return cls(linear=w * l0, coriolis=l1, cubic=w * cubic, omega=w, eta=system.eta,
+                   nu=nu, system=system)
+
+    def rhs(self, x: np.ndarray, rate: float) -> np.ndarray:
+        """dx/dt [1/s] at state x for the base rate ``rate`` [rad/s]."""
+        mono = x[_MI] * x[_MJ] * x[_MK]
+        return (self.linear + rate * self.coriolis) @ x + self.cubic @ mono
+
+    def jacobian(self, x: np.ndarray, rate: float) -> np.ndarray:
+        """d(rhs)/dx (4x4) [1/s]."""
+        jac = self.linear + rate * self.coriolis
+        eye = np.eye(4)
+        dmono = (eye[_MI] * (x[_MJ] * x[_MK])[:, None] + eye[_MJ] * (x[_MI] * x[_MK])[:, None]
+                 + eye[_MK] * (x[_MI] * x[_MJ])[:, None])               # (20, 4)
+        return jac + self.cubic @ dmono
+
+    def spectral_radius_bound(self, amplitude: float, rate: float) -> float:
+        """Upper bound [1/s] of |eigenvalue| of the Jacobian for |x| <= amplitude."""
+        lin = np.linalg.norm(self.linear + rate * self.coriolis, 2)
+        cub = 3.0 * np.sum(np.abs(self.cubic)) * amplitude ** 2
+        return float(lin + cub)

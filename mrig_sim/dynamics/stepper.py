@@ -1,0 +1,190 @@
+"""Stepping API of the slow flow, used by the ROS node and the batch command.
+
+:class:`SlowFlowStepper` advances the slow state ``x = (a, m, b, n)`` by ``dt`` seconds of
+physical time with classical RK4 on sub-steps no longer than ``max_step`` and no longer than
+``STABILITY_FRACTION / rho`` (``rho`` a bound of the Jacobian's spectral radius), with the base
+rate held or linearly interpolated over the step.  It is deterministic (no adaptive error
+control: the same inputs give the same bits) and allocates nothing per sub-step: the vector
+field is compiled once per parameter set into straight-line Python (``compile_rhs``) with the
+coefficients inlined.
+
+Parameter changes: build a new :class:`~mrig_sim.dynamics.slow_flow.SlowFlow` (about a
+millisecond) and call :meth:`SlowFlowStepper.set_flow` between two steps.
+
+Status: ``ok``; ``contact`` once the rim reaches the electrodes (max |C| or |S| over the fast
+phase >= 1): the state is frozen at the first sub-step that reached the gap and further steps
+do nothing until :meth:`reset`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .errors import NonFiniteInputError
+from .orbital import contact_amplitudes
+from .slow_flow import MONOMIALS, SlowFlow
+
+#: sub-step bound as a fraction of 1/rho (RK4 local error ~ (h rho)^5 / 120)
+STABILITY_FRACTION = 0.5
+#: relative size below which a coefficient is quadrature round-off of an exact zero
+ZERO_TOLERANCE = 1e-11
+
+
+def compile_rhs(flow: SlowFlow):
+    """Straight-line Python for ``(x0, x1, x2, x3, rate) -> (dx0, dx1, dx2, dx3)`` [1/s].
+
+    Coefficients smaller than ``ZERO_TOLERANCE`` times the largest of their kind are exact
+    zeros of the averaged equations up to quadrature round-off and are dropped.  The tests
+    check the compiled field against :meth:`SlowFlow.rhs`.
+    """
+    lin, cor, cub = flow.linear, flow.coriolis, flow.cubic
+    tol_l = ZERO_TOLERANCE * max(float(np.max(np.abs(lin))), 1e-300)
+    tol_c = ZERO_TOLERANCE * max(float(np.max(np.abs(cor))), 1e-300)
+    tol_n = ZERO_TOLERANCE * max(float(np.max(np.abs(cub))), 1e-300)
+    lines = ["def rhs(x0, x1, x2, x3, rate):"]
+    used = sorted({j for j in range(len(MONOMIALS)) if np.any(np.abs(cub[:, j]) > tol_n)})
+    for j in used:
+        i, k, l = MONOMIALS[j]
+        lines.append(f"    p{j} = x{i} * x{k} * x{l}")
+    outs = []
+    for row in range(4):
+        terms = []
+        for col in range(4):
+            if abs(lin[row, col]) > tol_l:
+                terms.append(f"{float(lin[row, col])!r} * x{col}")
+        cterms = [f"{float(cor[row, col])!r} * x{col}" for col in range(4)
+                  if abs(cor[row, col]) > tol_c]
+        if cterms:
+            terms.append("rate * (" + " + ".join(cterms) + ")")
+        terms += [f"{float(cub[row, j])!r} * p{j}" for j in used if abs(cub[row, j]) > tol_n]
+        lines.append(f"    d{row} = " + (" + ".join(terms) if terms else "0.0"))
+        outs.append(f"d{row}")
+    lines.append("    return " + ", ".join(outs))
+    namespace: dict = {}
+    exec(compile("\n".join(lines), "<mrig_sim slow flow>", "exec"), namespace)  # noqa: S102
+    return namespace["rhs"]
+
+
+class SlowFlowStepper:
+    """Deterministic fixed-step RK4 integrator of the slow flow (see module docstring)."""
+
+    def __init__(self, flow: SlowFlow, state: np.ndarray, max_step: float = 2.5e-4) -> None:
+        self._flow = flow
+        self._rhs = compile_rhs(flow)
+        self.max_step = float(max_step)
+        self._rho_parts = self._rho_of(flow)
+        self.time = 0.0
+        self.status = "ok"
+        self.substeps = 0
+        self._x = self._checked_state(state)
+
+    @staticmethod
+    def _rho_of(flow: SlowFlow) -> tuple[float, float, float]:
+        """(|L0|, |L1|, c) with |J(x)| <~ |L0| + |rate| |L1| + c |x|^2 (2-norms).
+
+        ``c`` is the largest 2-norm of the cubic part of the Jacobian over a fixed set of unit
+        states (the coordinate axes, their pairwise sums and 16 seeded random directions),
+        times a safety factor of 1.5: a tight estimate, where the entry-wise bound would
+        overestimate ten-fold and force ten times more sub-steps.
+        """
+        rng = np.random.default_rng(12345)
+        eye = np.eye(4)
+        dirs = [eye[i] for i in range(4)] + [(eye[i] + eye[j]) / math.sqrt(2.0)
+                                             for i in range(4) for j in range(i + 1, 4)]
+        dirs += list(rng.normal(size=(16, 4)))
+        cub = 0.0
+        for d in dirs:
+            d = d / np.linalg.norm(d)
+            cub = max(cub, float(np.linalg.norm(flow.jacobian(d, 0.0) - flow.linear, 2)))
+        return (float(np.linalg.norm(flow.linear, 2)), float(np.linalg.norm(flow.coriolis, 2)),
+                1.5 * cub)
+
+    @staticmethod
+    def _checked_state(state: np.ndarray) -> tuple[float, float, float, float]:
+        x = tuple(float(v) for v in np.asarray(state, dtype=float).reshape(4))
+        if not all(math.isfinite(v) for v in x):
+            raise NonFiniteInputError(f"state must be finite, got {x}")
+        return x
+
+    @property
+    def flow(self) -> SlowFlow:
+        return self._flow
+
+    @property
+    def state(self) -> np.ndarray:
+        """Current (a, m, b, n) as a new array."""
+        return np.array(self._x)
+
+    def set_flow(self, flow: SlowFlow) -> None:
+        """Swap in the vector field of new parameters (takes effect at the next step)."""
+        self._rhs = compile_rhs(flow)
+        self._rho_parts = self._rho_of(flow)
+        self._flow = flow
+
+    def reset(self, state: np.ndarray, time: float | None = None) -> None:
+        """New state (and optionally time); clears a ``contact`` status."""
+        self._x = self._checked_state(state)
+        self.status = "ok"
+        if time is not None:
+            self.time = float(time)
+
+    def substep_for(self, rate: float) -> float:
+        """Sub-step length [s] used at the current state and rate."""
+        lin, cor, cub = self._rho_parts
+        amp2 = sum(v * v for v in self._x)
+        rho = lin + abs(rate) * cor + cub * amp2
+        return min(self.max_step, STABILITY_FRACTION / rho) if rho > 0 else self.max_step
+
+    def step(self, dt: float, rate: float, rate_end: float | None = None) -> str:
+        """Advance by ``dt`` [s] with base rate ``rate`` [rad/s] (linearly to ``rate_end``).
+
+        Returns the status after the step (``ok`` or ``contact``).  Raises
+        :class:`NonFiniteInputError` for a non-finite ``dt`` or rate, ``ValueError`` for
+        ``dt < 0``; nothing changes then.
+        """
+        r_end = rate if rate_end is None else rate_end
+        if not (math.isfinite(dt) and math.isfinite(rate) and math.isfinite(r_end)):
+            raise NonFiniteInputError(f"dt and rates must be finite, got dt={dt!r}, "
+                                      f"rate={rate!r}, rate_end={r_end!r}")
+        if dt < 0.0:
+            raise ValueError(f"dt must be >= 0, got {dt!r}")
+        if self.status == "contact" or dt == 0.0:
+            self.time += dt
+            return self.status
+        h_max = self.substep_for(max(abs(rate), abs(r_end)))
+        count = max(1, math.ceil(dt / h_max - 1e-9))
+        h = dt / count
+        slope = (r_end - rate) / dt
+        f = self._rhs
+        x0, x1, x2, x3 = self._x
+        for i in range(count):
+            r0 = rate + slope * (i * h)
+            rm = r0 + slope * 0.5 * h
+            r1 = r0 + slope * h
+            k0 = f(x0, x1, x2, x3, r0)
+            hh = 0.5 * h
+            k1 = f(x0 + hh * k0[0], x1 + hh * k0[1], x2 + hh * k0[2], x3 + hh * k0[3], rm)
+            k2 = f(x0 + hh * k1[0], x1 + hh * k1[1], x2 + hh * k1[2], x3 + hh * k1[3], rm)
+            k3 = f(x0 + h * k2[0], x1 + h * k2[1], x2 + h * k2[2], x3 + h * k2[3], r1)
+            s = h / 6.0
+            y0 = x0 + s * (k0[0] + 2.0 * (k1[0] + k2[0]) + k3[0])
+            y1 = x1 + s * (k0[1] + 2.0 * (k1[1] + k2[1]) + k3[1])
+            y2 = x2 + s * (k0[2] + 2.0 * (k1[2] + k2[2]) + k3[2])
+            y3 = x3 + s * (k0[3] + 2.0 * (k1[3] + k2[3]) + k3[3])
+            if not (y0 * y0 + y1 * y1 < 1.0 and y2 * y2 + y3 * y3 < 1.0):   # also NaN
+                self._x = (x0, x1, x2, x3)
+                self.time += (i + 1) * h
+                self.status = "contact"
+                self.substeps += i + 1
+                return self.status
+            x0, x1, x2, x3 = y0, y1, y2, y3
+        self._x = (x0, x1, x2, x3)
+        self.time += dt
+        self.substeps += count
+        return self.status
+
+    def contact_amplitude(self) -> float:
+        """max(|C|, |S|) over the fast phase at the current state (gap fraction)."""
+        return max(contact_amplitudes(np.array(self._x)))

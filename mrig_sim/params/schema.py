@@ -1,0 +1,137 @@
+"""The one parameter schema shared by YAML files, ROS parameters and ``--set``.
+
+Every input of the simulator has exactly one dotted name (``geometry.outer_radius``), one SI
+unit, one type, one default and one allowed range.  The ROS node declares its parameters from
+this table (descriptors with the description, unit and range), the CLI parses ``--set`` and
+``--config`` against it, and the resonator / dynamics objects are built from the validated
+values.  Ranges are inclusive unless ``min_exclusive`` / ``max_exclusive`` is set; exclusive
+bounds are checked here because ROS ``FloatingPointRange`` can only express inclusive ones.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+TWO_PI = 2.0 * math.pi
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """Description of one parameter.
+
+    Attributes:
+        name: dotted name, e.g. ``geometry.outer_radius``.
+        kind: ``float``, ``int``, ``str`` or ``bool``.
+        default: default value (of type ``kind``).
+        unit: SI unit string ("m", "Pa", "V", "rad", "1" for dimensionless, "" for none).
+        description: one line for ``--help`` and the ROS descriptor.
+        minimum, maximum: inclusive numeric range (None: unbounded).
+        min_exclusive, max_exclusive: make the corresponding bound exclusive.
+        choices: allowed strings for ``kind == "str"`` (None: any string).
+        group: ``structure`` (geometry, material, mode number: re-solves the eigenproblem),
+            ``tuning`` (voltages, detuning, defects, Q, electrodes: cheap, applied between two
+            integration steps), ``run`` (initial conditions, integration), ``node`` (ROS only).
+    """
+
+    name: str
+    kind: str
+    default: object
+    unit: str
+    description: str
+    minimum: float | None = None
+    maximum: float | None = None
+    min_exclusive: bool = False
+    max_exclusive: bool = False
+    choices: tuple[str, ...] | None = None
+    group: str = "structure"
+
+    def range_text(self) -> str:
+        """Human-readable allowed range, e.g. ``(0, 0.1] m``."""
+        if self.choices is not None:
+            return "one of " + ", ".join(repr(c) for c in self.choices)
+        if self.kind == "bool":
+            return "true or false"
+        if self.kind == "str":
+            return "any string"
+        lo = "-inf" if self.minimum is None else f"{self.minimum:g}"
+        hi = "inf" if self.maximum is None else f"{self.maximum:g}"
+        left = "(" if (self.minimum is None or self.min_exclusive) else "["
+        right = ")" if (self.maximum is None or self.max_exclusive) else "]"
+        unit = f" {self.unit}" if self.unit not in ("", "1") else ""
+        return f"{left}{lo}, {hi}{right}{unit}"
+
+
+def _f(name, default, unit, description, lo=None, hi=None, lo_ex=False, hi_ex=False,
+       group="structure") -> ParameterSpec:
+    return ParameterSpec(name, "float", float(default), unit, description, lo, hi, lo_ex, hi_ex,
+                         None, group)
+
+
+SPECS: tuple[ParameterSpec, ...] = (
+    # --- geometry and material (Table 1 of the paper) ---------------------------------------
+    _f("geometry.outer_radius", 420e-6, "m", "outer radius a of the annular disk", 0.0, 0.1,
+       lo_ex=True),
+    _f("geometry.inner_radius", 210e-6, "m", "inner radius b of the annular disk (b < a)",
+       0.0, 0.1, lo_ex=True),
+    _f("geometry.gap", 270e-9, "m", "capacitive gap d between the rim and the electrodes",
+       0.0, 1e-3, lo_ex=True),
+    _f("geometry.height", 40e-6, "m", "disk height (thickness along z) h", 0.0, 0.01,
+       lo_ex=True),
+    _f("material.youngs_modulus", 170e9, "Pa", "mean Young's modulus E0", 0.0, 2e12,
+       lo_ex=True),
+    _f("material.poisson_ratio", 0.266, "1", "Poisson's ratio nu (plane stress)", -1.0, 0.5,
+       lo_ex=True, hi_ex=True),
+    _f("material.density", 2329.0, "kg/m^3", "mean density rho0", 0.0, 1e5, lo_ex=True),
+    _f("resonator.quality_factor", 68230.0, "1", "quality factor Q of the working modes",
+       0.0, 1e12, lo_ex=True, group="tuning"),
+    ParameterSpec("resonator.mode_number", "int", 3, "1",
+                  "circumferential wave number n of the working mode pair (cos n phi, sin n phi)",
+                  2, 20),
+    _f("electrodes.coverage", 1.0, "1",
+       "fraction of the rim circumference covered by electrodes (scales the electrostatic "
+       "terms; 1 = full rim, as in the paper)", 0.0, 1.0, lo_ex=True, group="tuning"),
+    # --- excitation -----------------------------------------------------------------------
+    _f("excitation.dc_voltage", 10.0, "V", "DC voltage W on every electrode group", 0.0, 200.0,
+       group="tuning"),
+    _f("excitation.ac_voltage", 4.0, "V",
+       "amplitude dW of the 0/1 meander added to W (V = W + dW M(t))", 0.0, 200.0,
+       group="tuning"),
+    _f("excitation.detuning", -6.5e-4, "1",
+       "pump detuning sigma1: pump frequency Lambda = (2 + sigma1) omega; used when "
+       "excitation.detuning_mode is 'fixed'", -0.1, 0.1, group="tuning"),
+    ParameterSpec("excitation.detuning_mode", "str", "tongue_center", "",
+                  "'tongue_center': the pump tracks twice the electrostatically softened "
+                  "natural frequency (drive PLL); 'fixed': use excitation.detuning",
+                  choices=("tongue_center", "fixed"), group="tuning"),
+    # --- defects (eqs. 2.5-2.6) ------------------------------------------------------------
+    _f("defects.density_amplitude", 0.0, "1",
+       "relative amplitude d_rho of the 2n-th density harmonic", 0.0, 0.5, group="tuning"),
+    _f("defects.density_angle", 0.0, "rad",
+       "phase phi_rho of the density harmonic cos(2 n phi + phi_rho)", -TWO_PI, TWO_PI,
+       group="tuning"),
+    _f("defects.stiffness_amplitude", 0.0, "1",
+       "relative amplitude d_E of the 2n-th Young's modulus harmonic", 0.0, 0.5,
+       group="tuning"),
+    _f("defects.stiffness_angle", 0.0, "rad",
+       "phase phi_E of the stiffness harmonic cos(2 n phi + phi_E)", -TWO_PI, TWO_PI,
+       group="tuning"),
+    # --- initial standing wave ---------------------------------------------------------------
+    _f("initial.amplitude", 0.05, "1",
+       "initial standing-wave amplitude (rim displacement / gap) at start and on reset",
+       0.0, 0.95, lo_ex=True, group="run"),
+    _f("initial.pattern_angle", 0.0, "rad",
+       "initial physical standing-wave (antinode) angle on the disk, case frame",
+       -TWO_PI, TWO_PI, group="run"),
+    # --- integration ------------------------------------------------------------------------
+    _f("integration.max_step", 2.5e-4, "s",
+       "largest internal RK4 step of the slow flow (a smaller one is used automatically when "
+       "the linearised dynamics needs it)", 1e-7, 1e-2, group="run"),
+)
+
+SPECS_BY_NAME: dict[str, ParameterSpec] = {s.name: s for s in SPECS}
+
+
+def defaults() -> dict[str, object]:
+    """Default value of every parameter, keyed by dotted name."""
+    return {s.name: s.default for s in SPECS}

@@ -1,0 +1,133 @@
+"""Validated physical parameter objects of the resonator (SI units).
+
+Each object validates itself against the shared schema (:mod:`mrig_sim.params.schema`), so a
+value that a ROS ``set_parameters`` call would reject is rejected here too, with the same
+message naming the parameter and its allowed range.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+
+from mrig_sim.params import SPECS_BY_NAME, ParameterError, ParameterSet, validate_value
+
+
+def _validate(obj: object, prefix: str) -> None:
+    for f in fields(obj):
+        spec = SPECS_BY_NAME[f"{prefix}.{f.name}"]
+        object.__setattr__(obj, f.name, validate_value(spec, getattr(obj, f.name)))
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """Annular disk: outer radius a, inner radius b, capacitive gap d, height h [m]."""
+
+    outer_radius: float = 420e-6
+    inner_radius: float = 210e-6
+    gap: float = 270e-9
+    height: float = 40e-6
+
+    def __post_init__(self) -> None:
+        _validate(self, "geometry")
+        if not self.inner_radius < self.outer_radius:
+            raise ParameterError(
+                f"geometry.inner_radius: {self.inner_radius!r} m must be smaller than "
+                f"geometry.outer_radius ({self.outer_radius!r} m)")
+        if not self.gap < 0.1 * self.outer_radius:
+            raise ParameterError(f"geometry.gap: {self.gap!r} m must be much smaller than the "
+                                 f"outer radius; allowed (0, {0.1 * self.outer_radius:g}) m")
+
+
+@dataclass(frozen=True)
+class Material:
+    """Isotropic linear-elastic material: E0 [Pa], Poisson's ratio nu [1], rho0 [kg/m^3]."""
+
+    youngs_modulus: float = 170e9
+    poisson_ratio: float = 0.266
+    density: float = 2329.0
+
+    def __post_init__(self) -> None:
+        _validate(self, "material")
+
+
+@dataclass(frozen=True)
+class Excitation:
+    """Electrode voltages V(t) = W + dW M(t) (M a 0/1 meander) and the pump detuning.
+
+    Attributes:
+        dc_voltage: W [V].
+        ac_voltage: dW [V].
+        detuning: sigma1, pump Lambda = (2 + sigma1) omega (used in ``fixed`` mode).
+        detuning_mode: ``tongue_center`` or ``fixed``.
+    """
+
+    dc_voltage: float = 10.0
+    ac_voltage: float = 4.0
+    detuning: float = -6.5e-4
+    detuning_mode: str = "tongue_center"
+
+    def __post_init__(self) -> None:
+        _validate(self, "excitation")
+
+
+@dataclass(frozen=True)
+class Defects:
+    """2n-th circumferential harmonics of density and Young's modulus (eqs. 2.5-2.6).
+
+    rho = rho0 [1 + density_amplitude cos(2 n phi + density_angle)],
+    E = E0 [1 + stiffness_amplitude cos(2 n phi + stiffness_angle)]; angles in rad.
+    """
+
+    density_amplitude: float = 0.0
+    density_angle: float = 0.0
+    stiffness_amplitude: float = 0.0
+    stiffness_angle: float = 0.0
+
+    def __post_init__(self) -> None:
+        _validate(self, "defects")
+
+
+@dataclass(frozen=True)
+class ResonatorConfig:
+    """Everything the resonator stage needs, grouped by cost of a change.
+
+    ``geometry``, ``material`` and ``mode_number`` define the eigenproblem (expensive);
+    ``quality_factor``, ``electrode_coverage``, ``excitation`` and ``defects`` only change the
+    modal coefficients (cheap).
+    """
+
+    geometry: Geometry = Geometry()
+    material: Material = Material()
+    mode_number: int = 3
+    quality_factor: float = 68230.0
+    electrode_coverage: float = 1.0
+    excitation: Excitation = Excitation()
+    defects: Defects = Defects()
+
+    def __post_init__(self) -> None:
+        for attr, name in (("mode_number", "resonator.mode_number"),
+                           ("quality_factor", "resonator.quality_factor"),
+                           ("electrode_coverage", "electrodes.coverage")):
+            object.__setattr__(self, attr, validate_value(SPECS_BY_NAME[name],
+                                                          getattr(self, attr)))
+
+    @classmethod
+    def from_parameters(cls, params: Mapping[str, object]) -> ResonatorConfig:
+        """Build from dotted names (a :class:`ParameterSet` or any mapping; defaults fill in)."""
+        p = params if isinstance(params, ParameterSet) else ParameterSet(
+            {k: v for k, v in params.items()})
+
+        def group(prefix: str, klass: type) -> object:
+            return klass(**{f.name: p[f"{prefix}.{f.name}"] for f in fields(klass)})
+
+        return cls(geometry=group("geometry", Geometry), material=group("material", Material),
+                   mode_number=p["resonator.mode_number"],
+                   quality_factor=p["resonator.quality_factor"],
+                   electrode_coverage=p["electrodes.coverage"],
+                   excitation=group("excitation", Excitation), defects=group("defects", Defects))
+
+    def structure_key(self) -> tuple:
+        """What the eigenproblem depends on (a change of it re-solves the modes)."""
+        return (self.geometry.outer_radius, self.geometry.inner_radius, self.geometry.height,
+                self.geometry.gap, self.material, self.mode_number)
