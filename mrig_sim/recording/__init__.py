@@ -20,7 +20,7 @@ Crash safety and recovery: finished chunks (``chunk_size`` bytes, or whatever wa
 before :meth:`BagWriter.flush`) reach the OS immediately, so a writer killed with SIGKILL leaves
 an MCAP whose complete chunks are intact, but no summary and no ``metadata.yaml``. Run::
 
-    python -m mrig_sim.recording.recover <bag_dir>      # or recover_bag(bag_dir) -> count
+    python -m mrig_sim.recording <bag_dir>      # or recover_bag(bag_dir) -> count
 
 :func:`recover_bag` reads the MCAP up to the last complete, CRC-valid record, rewrites a complete
 MCAP (the original is kept as ``<name>_0.mcap.truncated``) and writes ``metadata.yaml``,

@@ -1,4 +1,4 @@
-"""Recover a bag whose writer was killed: ``python -m mrig_sim.recording.recover BAG_DIR``.
+"""Recover a bag whose writer was killed: ``python -m mrig_sim.recording BAG_DIR``.
 
 A killed :class:`~mrig_sim.recording.BagWriter` leaves ``<bag>/<bag>_0.mcap`` without summary,
 footer or ``metadata.yaml``; the file holds every chunk that was complete when the process died
@@ -310,7 +310,7 @@ def _info(mcap_path: Path, scan: _Scan, custom: dict[str, str]) -> dict:
 def main(argv: list[str] | None = None) -> int:
     """Command line: recover each bag directory given; exit status 1 on any failure."""
     parser = argparse.ArgumentParser(
-        prog="python -m mrig_sim.recording.recover",
+        prog="python -m mrig_sim.recording",
         description="Recover rosbag2 (MCAP) bags whose writer was killed.",
     )
     parser.add_argument("bags", nargs="+", type=Path, help="bag directories")

@@ -1,0 +1,7 @@
+"""``python -m mrig_sim.recording BAG_DIR...``: recover bags whose writer was killed."""
+
+import sys
+
+from .recover import main
+
+sys.exit(main())
