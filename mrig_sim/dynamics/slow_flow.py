@@ -59,36 +59,21 @@ class SlowFlow:
 
     @classmethod
     def from_system(cls, system: ModalSystem) -> SlowFlow:
-        nu = system.nu
-        psi = 2.0 * math.pi * np.arange(PHASE_POINTS) / PHASE_POINTS
-        cos, sin = np.cos(psi), np.sin(psi)
-        zero = np.zeros_like(psi)
-        # q = Phi x, q' = nu dPhi x
-        phi = np.array([[cos, sin, zero, zero], [zero, zero, cos, sin]]).transpose(2, 0, 1)
-        dphi = np.array([[-sin, cos, zero, zero], [zero, zero, -sin, cos]]).transpose(2, 0, 1)
-        proj = np.array([[-sin, zero], [cos, zero], [zero, -sin], [zero, cos]]).transpose(
-            2, 0, 1) / nu                                              # (s, 4, 2)
-        minv = system.mass_inverse
+        """Average ``system`` over the fast phase (exact quadrature, see module docstring)."""
+        grid = _phase_grid(system.nu)
+        l0, l1 = _averaged_linear(system, grid)
+        psi, phi, _, proj = grid
         volt2 = system.voltage_squared_at(psi)
-        eye = np.eye(2)
-        lin_q = nu * nu * eye[None] - np.einsum(
-            "ij,sjk->sik", minv, system.stiffness[None] - system.electrostatic
-            * volt2[:, None, None] * eye[None])
-        lin_dq = -nu * system.damping * minv
-        l0 = np.mean(np.einsum("spi,sij,sja->spa", proj, lin_q, phi)
-                     + np.einsum("spi,ij,sja->spa", proj, lin_dq, dphi), axis=0)
-        l1_dq = -nu * (minv @ (2.0 * system.eta * J))      # per unit Omega/omega
-        l1 = np.mean(np.einsum("spi,ij,sja->spa", proj, l1_dq, dphi), axis=0)
         tensors = np.array([system.cubic_tensor_at(v) for v in volt2])   # (s, 2,2,2,2)
-        full = -np.einsum("spi,ij,sjklm,ska,slb,smc->pabc", proj, minv, tensors, phi, phi,
-                          phi, optimize=True) / PHASE_POINTS
+        full = -np.einsum("spi,ij,sjklm,ska,slb,smc->pabc", proj, system.mass_inverse, tensors,
+                          phi, phi, phi, optimize=True) / PHASE_POINTS
         cubic = np.zeros((4, len(MONOMIALS)))
         for col, mono in enumerate(MONOMIALS):
             for perm in set(itertools.permutations(mono)):
                 cubic[:, col] += full[(slice(None),) + perm]
         w = system.omega
         return cls(linear=w * l0, coriolis=l1, cubic=w * cubic, omega=w, eta=system.eta,
-                   nu=nu, system=system)
+                   nu=system.nu, system=system)
 
     def rhs(self, x: np.ndarray, rate: float) -> np.ndarray:
         """dx/dt [1/s] at state x for the base rate ``rate`` [rad/s]."""
@@ -108,3 +93,43 @@ class SlowFlow:
         lin = np.linalg.norm(self.linear + rate * self.coriolis, 2)
         cub = 3.0 * np.sum(np.abs(self.cubic)) * amplitude ** 2
         return float(lin + cub)
+
+
+def _phase_grid(nu: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """psi samples and the maps q = Phi x, q' = nu dPhi x, x' = proj g (per sample)."""
+    psi = 2.0 * math.pi * np.arange(PHASE_POINTS) / PHASE_POINTS
+    cos, sin = np.cos(psi), np.sin(psi)
+    zero = np.zeros_like(psi)
+    phi = np.array([[cos, sin, zero, zero], [zero, zero, cos, sin]]).transpose(2, 0, 1)
+    dphi = np.array([[-sin, cos, zero, zero], [zero, zero, -sin, cos]]).transpose(2, 0, 1)
+    proj = np.array([[-sin, zero], [cos, zero], [zero, -sin], [zero, cos]]).transpose(
+        2, 0, 1) / nu
+    return psi, phi, dphi, proj
+
+
+def _averaged_linear(system: ModalSystem, grid=None) -> tuple[np.ndarray, np.ndarray]:
+    """Dimensionless (L0, L1): linear part and Coriolis part per unit Omega/omega."""
+    nu = system.nu
+    psi, phi, dphi, proj = grid if grid is not None else _phase_grid(nu)
+    minv = system.mass_inverse
+    volt2 = system.voltage_squared_at(psi)
+    eye = np.eye(2)
+    lin_q = nu * nu * eye[None] - np.einsum(
+        "ij,sjk->sik", minv, system.stiffness[None] - system.electrostatic
+        * volt2[:, None, None] * eye[None])
+    lin_dq = -nu * system.damping * minv
+    l0 = np.mean(np.einsum("spi,sij,sja->spa", proj, lin_q, phi)
+                 + np.einsum("spi,ij,sja->spa", proj, lin_dq, dphi), axis=0)
+    l1_dq = -nu * (minv @ (2.0 * system.eta * J))
+    l1 = np.mean(np.einsum("spi,ij,sja->spa", proj, l1_dq, dphi), axis=0)
+    return l0, l1
+
+
+def rest_growth_rate(system: ModalSystem) -> float:
+    """Largest real part [1/s] of the linearised slow flow at rest on a fixed base.
+
+    Positive: the rest state is unstable (inside the parametric tongue, oscillation builds
+    up); negative: any oscillation decays.
+    """
+    l0, _ = _averaged_linear(system)
+    return float(system.omega * np.max(np.linalg.eigvals(l0).real))

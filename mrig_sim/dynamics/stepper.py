@@ -46,8 +46,8 @@ def compile_rhs(flow: SlowFlow):
     lines = ["def rhs(x0, x1, x2, x3, rate):"]
     used = sorted({j for j in range(len(MONOMIALS)) if np.any(np.abs(cub[:, j]) > tol_n)})
     for j in used:
-        i, k, l = MONOMIALS[j]
-        lines.append(f"    p{j} = x{i} * x{k} * x{l}")
+        i0, i1, i2 = MONOMIALS[j]
+        lines.append(f"    p{j} = x{i0} * x{i1} * x{i2}")
     outs = []
     for row in range(4):
         terms = []
@@ -74,32 +74,12 @@ class SlowFlowStepper:
         self._flow = flow
         self._rhs = compile_rhs(flow)
         self.max_step = float(max_step)
-        self._rho_parts = self._rho_of(flow)
+        self._rho_key: tuple[float, float] | None = None
+        self._rho = 0.0
         self.time = 0.0
         self.status = "ok"
         self.substeps = 0
         self._x = self._checked_state(state)
-
-    @staticmethod
-    def _rho_of(flow: SlowFlow) -> tuple[float, float, float]:
-        """(|L0|, |L1|, c) with |J(x)| <~ |L0| + |rate| |L1| + c |x|^2 (2-norms).
-
-        ``c`` is the largest 2-norm of the cubic part of the Jacobian over a fixed set of unit
-        states (the coordinate axes, their pairwise sums and 16 seeded random directions),
-        times a safety factor of 1.5: a tight estimate, where the entry-wise bound would
-        overestimate ten-fold and force ten times more sub-steps.
-        """
-        rng = np.random.default_rng(12345)
-        eye = np.eye(4)
-        dirs = [eye[i] for i in range(4)] + [(eye[i] + eye[j]) / math.sqrt(2.0)
-                                             for i in range(4) for j in range(i + 1, 4)]
-        dirs += list(rng.normal(size=(16, 4)))
-        cub = 0.0
-        for d in dirs:
-            d = d / np.linalg.norm(d)
-            cub = max(cub, float(np.linalg.norm(flow.jacobian(d, 0.0) - flow.linear, 2)))
-        return (float(np.linalg.norm(flow.linear, 2)), float(np.linalg.norm(flow.coriolis, 2)),
-                1.5 * cub)
 
     @staticmethod
     def _checked_state(state: np.ndarray) -> tuple[float, float, float, float]:
@@ -120,21 +100,32 @@ class SlowFlowStepper:
     def set_flow(self, flow: SlowFlow) -> None:
         """Swap in the vector field of new parameters (takes effect at the next step)."""
         self._rhs = compile_rhs(flow)
-        self._rho_parts = self._rho_of(flow)
+        self._rho_key = None
         self._flow = flow
 
     def reset(self, state: np.ndarray, time: float | None = None) -> None:
         """New state (and optionally time); clears a ``contact`` status."""
         self._x = self._checked_state(state)
         self.status = "ok"
+        self._rho_key = None
         if time is not None:
             self.time = float(time)
 
     def substep_for(self, rate: float) -> float:
-        """Sub-step length [s] used at the current state and rate."""
-        lin, cor, cub = self._rho_parts
+        """Sub-step length [s] used at the current state and rate.
+
+        ``h = min(max_step, STABILITY_FRACTION / rho)`` with ``rho`` = 1.25 x the 2-norm of the
+        Jacobian at the current state, re-evaluated whenever |x|^2 or |rate| moved by more
+        than 10 % since the last evaluation (so it costs nothing on a steady limit cycle).
+        """
         amp2 = sum(v * v for v in self._x)
-        rho = lin + abs(rate) * cor + cub * amp2
+        key = self._rho_key
+        if (key is None or abs(amp2 - key[0]) > 0.1 * max(key[0], 1e-12)
+                or abs(abs(rate) - key[1]) > 0.1 * max(key[1], 1.0)):
+            jac = self._flow.jacobian(np.array(self._x), rate)
+            self._rho = 1.25 * float(np.linalg.norm(jac, 2))
+            self._rho_key = (amp2, abs(rate))
+        rho = self._rho
         return min(self.max_step, STABILITY_FRACTION / rho) if rho > 0 else self.max_step
 
     def step(self, dt: float, rate: float, rate_end: float | None = None) -> str:
@@ -174,6 +165,8 @@ class SlowFlowStepper:
             y2 = x2 + s * (k0[2] + 2.0 * (k1[2] + k2[2]) + k3[2])
             y3 = x3 + s * (k0[3] + 2.0 * (k1[3] + k2[3]) + k3[3])
             if not (y0 * y0 + y1 * y1 < 1.0 and y2 * y2 + y3 * y3 < 1.0):   # also NaN
+                if all(math.isfinite(v) for v in (y0, y1, y2, y3)):
+                    x0, x1, x2, x3 = y0, y1, y2, y3     # the first state at the gap
                 self._x = (x0, x1, x2, x3)
                 self.time += (i + 1) * h
                 self.status = "contact"
@@ -184,6 +177,21 @@ class SlowFlowStepper:
         self.time += dt
         self.substeps += count
         return self.status
+
+    def precession_rate(self, rate: float) -> float:
+        """Instantaneous modal pattern-angle rate d theta/dt [rad/s] at the current state.
+
+        ``theta = arg(A B) / 2`` with the circular components A, B (see
+        :func:`mrig_sim.dynamics.analytic.instantaneous_precession_rate`, same formula, with
+        the compiled field).  NaN when A or B is zero (no pattern).
+        """
+        a, m, b, n = self._x
+        da, dm, db, dn = self._rhs(a, m, b, n, rate)
+        big_a, big_b = complex(a + n, b - m), complex(a - n, b + m)
+        if big_a == 0 or big_b == 0:
+            return math.nan
+        return 0.5 * ((complex(da + dn, db - dm) / big_a).imag
+                      + (complex(da - dn, db + dm) / big_b).imag)
 
     def contact_amplitude(self) -> float:
         """max(|C|, |S|) over the fast phase at the current state (gap fraction)."""

@@ -123,15 +123,60 @@ SPECS: tuple[ParameterSpec, ...] = (
     _f("initial.pattern_angle", 0.0, "rad",
        "initial physical standing-wave (antinode) angle on the disk, case frame",
        -TWO_PI, TWO_PI, group="run"),
+    # --- sensor noise (seeded) ---------------------------------------------------------------
+    _f("noise.angle_random_walk", 0.0, "rad/s^0.5",
+       "white rate noise added to the readout, as angle random walk (0: the deterministic "
+       "physics only; 2.9e-6 rad/s^0.5 = 0.01 deg/h^0.5)", 0.0, 1.0, group="run"),
+    ParameterSpec("seed", "int", 0, "", "seed of every random source (noise)", 0, 2**31 - 1,
+                  group="run"),
     # --- integration ------------------------------------------------------------------------
     _f("integration.max_step", 2.5e-4, "s",
        "largest internal RK4 step of the slow flow (a smaller one is used automatically when "
        "the linearised dynamics needs it)", 1e-7, 1e-2, group="run"),
 )
 
-SPECS_BY_NAME: dict[str, ParameterSpec] = {s.name: s for s in SPECS}
+#: parameters of the ROS node only (declared by the node; accepted and ignored by the CLI)
+NODE_SPECS: tuple[ParameterSpec, ...] = (
+    _f("publish_rate", 200.0, "Hz", "rate of the imu output and of the integration steps",
+       1.0, 5000.0, group="node"),
+    ParameterSpec("frame_id", "str", "imu_link", "", "frame_id of the published Imu (REP 145)",
+                  group="node"),
+    ParameterSpec("rate_input.source", "str", "topic", "",
+                  "'topic': true rate from the angular_rate topic; 'profile': from "
+                  "rate_input.profile", choices=("topic", "profile"), group="node"),
+    ParameterSpec("rate_input.type", "str", "vector3_stamped", "",
+                  "message type of the angular_rate topic (z component used)",
+                  choices=("vector3_stamped", "twist_stamped", "imu", "odometry"),
+                  group="node"),
+    ParameterSpec("rate_input.profile", "str", "constant:0.0", "",
+                  "built-in rate profile SPEC (same syntax as mrig-sim simulate "
+                  "--rate-profile), time from node start", group="node"),
+    _f("rate_input.timeout", 0.5, "s",
+       "without a rate message for this long the node holds zero rate and warns", 0.001,
+       3600.0, group="node"),
+    _f("rate_input.max_rate", 100.0, "rad/s", "rate commands with a larger |z| are dropped",
+       0.0, 1000.0, lo_ex=True, group="node"),
+    _f("imu.angular_velocity_variance", 0.0, "(rad/s)^2",
+       "override of the z angular-velocity variance (0: computed from the model)", 0.0, 1e6,
+       group="node"),
+    _f("imu.unmeasured_axis_variance", 1e6, "(rad/s)^2",
+       "variance reported for the unmeasured x/y angular velocity and roll/pitch", 0.0, 1e12,
+       lo_ex=True, group="node"),
+    _f("time.max_jump", 0.1, "s",
+       "largest clock step integrated at once; a larger jump (sim time) is clamped with a "
+       "warning", 1e-4, 10.0, group="node"),
+    ParameterSpec("recording.enabled", "bool", False, "",
+                  "record a rosbag2 (MCAP) bag of everything the node publishes", group="node"),
+    ParameterSpec("recording.path", "str", "", "",
+                  "bag directory ('' = mrig_gyro_<time> in the working directory); an "
+                  "existing path gets a _1, _2, ... suffix, never overwritten", group="node"),
+)
+
+ALL_SPECS: tuple[ParameterSpec, ...] = SPECS + NODE_SPECS
+SPECS_BY_NAME: dict[str, ParameterSpec] = {s.name: s for s in ALL_SPECS}
+CORE_NAMES: frozenset[str] = frozenset(s.name for s in SPECS)
 
 
 def defaults() -> dict[str, object]:
-    """Default value of every parameter, keyed by dotted name."""
-    return {s.name: s.default for s in SPECS}
+    """Default value of every parameter (core and node), keyed by dotted name."""
+    return {s.name: s.default for s in ALL_SPECS}

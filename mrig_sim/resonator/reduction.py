@@ -292,8 +292,13 @@ class ModalCoefficients:
         return tuple(float(self.omega * math.sqrt(v)) for v in lam)
 
     def principal_axis(self) -> float:
-        """Physical angle on the disk [rad, in (-pi/(2n), pi/(2n)]] of the lower mode's antinode."""
+        """Physical angle on the disk [rad, in (-pi/(2n), pi/(2n)]] of the lower mode's antinode.
+
+        0 for a degenerate pair (no defects), where every axis is principal.
+        """
         lam, vec = np.linalg.eig(np.linalg.solve(self.mass, self.stiffness))
+        if abs(lam[0] - lam[1]) <= 1e-12 * abs(lam[0] + lam[1]):
+            return 0.0
         v = vec[:, int(np.argmin(lam.real))].real
         modal = math.atan2(v[1], v[0])
         modal = (modal + math.pi / 2) % math.pi - math.pi / 2     # defined modulo pi

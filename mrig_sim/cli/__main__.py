@@ -1,0 +1,7 @@
+"""``python -m mrig_sim.cli``."""
+
+import sys
+
+from .main import main
+
+sys.exit(main())

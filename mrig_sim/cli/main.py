@@ -1,0 +1,105 @@
+"""``mrig-sim``: command-line entry point (no ROS graph needed).
+
+Subcommands: ``params``, ``modes``, ``coefficients``, ``simulate``; each has ``--help``.
+Expected errors (bad parameters, files, profiles) print one line ``mrig-sim: error: ...``
+and exit with status 2; no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from mrig_sim import __version__
+from mrig_sim.dynamics.errors import DynamicsError
+from mrig_sim.params import ParameterError
+from mrig_sim.resonator.errors import ResonatorError
+from mrig_sim.sensor.errors import SensorError
+
+from . import commands
+
+EXPECTED_ERRORS = (ParameterError, ResonatorError, DynamicsError, SensorError, OSError,
+                   ValueError)
+
+
+def _add_parameter_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", metavar="FILE",
+                        help="ROS 2 params YAML ('mrig_gyro: ros__parameters: ...' or '/**'), "
+                             "the same file the node takes with --params-file")
+    parser.add_argument("--set", metavar="NAME=VALUE", action="append", default=[],
+                        dest="assignments",
+                        help="override one parameter (repeatable), e.g. "
+                             "--set excitation.dc_voltage=12; 'mrig-sim params' lists names")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="mrig-sim",
+        description="Virtual MEMS rate-integrating gyroscope (annular disk resonator under "
+                    "parametric excitation): resonator model, slow-flow simulation, analysis.")
+    parser.add_argument("--version", action="version", version=f"mrig-sim {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    p = sub.add_parser("params", help="list every parameter: name, unit, default, range",
+                       description="List every parameter (YAML / ROS / --set name), with its "
+                                   "SI unit, default and allowed range.")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.set_defaults(func=commands.cmd_params)
+
+    p = sub.add_parser("modes", help="eigenfrequency and mode-shape summary",
+                       description="Solve the in-plane eigenproblem of the annular disk for the "
+                                   "configured mode number and print the frequency, eta, Bryan "
+                                   "factor, modal mass and the defect-split frequencies.")
+    _add_parameter_options(p)
+    p.add_argument("--json", action="store_true", help="print JSON (keys: frequency_hz, eta, "
+                   "bryan_factor, modal_mass_kg, frequencies_hz, principal_axis_rad, ...)")
+    p.set_defaults(func=commands.cmd_modes)
+
+    p = sub.add_parser("coefficients", help="every dimensionless coefficient of the modal "
+                                            "equations",
+                       description="Print every coefficient of the dimensionless modal "
+                                   "equations (tau = omega t) for the configured voltages, Q "
+                                   "and defects, and the static electrostatic frequency shift.")
+    _add_parameter_options(p)
+    p.add_argument("--json", action="store_true", help="print JSON (key 'coefficients')")
+    p.set_defaults(func=commands.cmd_coefficients)
+
+    p = sub.add_parser("simulate", help="run the gyro offline under a rate profile",
+                       description="Integrate the averaged slow flow (or the full modal ODE) "
+                                   "under a true-rate profile and print a summary.",
+                       epilog="Rate profiles: " + commands.PROFILE_HELP)
+    _add_parameter_options(p)
+    p.add_argument("--rate-profile", required=True, metavar="SPEC",
+                   help="true base rate about +z, e.g. constant:0.5 or steps:0@0,1@1,-1@2")
+    p.add_argument("--duration", required=True, type=float, metavar="SECONDS",
+                   help="simulated time [s]")
+    p.add_argument("--output-rate", type=float, default=1000.0, metavar="HZ",
+                   help="output sample rate [Hz] (default 1000)")
+    p.add_argument("--model", choices=("averaged", "full"), default="averaged",
+                   help="averaged slow flow (default) or the full fast modal ODE (very slow: "
+                        "for validation over milliseconds)")
+    p.add_argument("--csv", metavar="FILE", help="write t, true rate, a, m, b, n, theta, r, q, "
+                                                  "estimated angle")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=commands.cmd_simulate)
+    commands.add_more(sub, _add_parameter_options)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except EXPECTED_ERRORS as exc:
+        print(f"mrig-sim: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("mrig-sim: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,72 @@
+"""One configured gyro model: resonator reduction + modal coefficients + slow flow.
+
+:class:`GyroModel` is what the node and the batch command hold.  :meth:`GyroModel.retuned`
+applies new parameter values: a change of geometry, material or mode number re-solves the
+eigenproblem (tens of milliseconds), anything else only recombines the stored Ritz integrals
+and re-averages (about a millisecond).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from mrig_sim.resonator.parameters import ResonatorConfig
+from mrig_sim.resonator.reduction import (
+    ModalCoefficients,
+    ReducedBasis,
+    modal_coefficients,
+    reduce_structure,
+)
+
+from .orbital import state_for_standing_wave
+from .slow_flow import SlowFlow, rest_growth_rate
+from .system import ModalSystem
+
+
+@dataclass(frozen=True)
+class GyroModel:
+    """Everything derived from one parameter set (immutable; build a new one to change)."""
+
+    config: ResonatorConfig
+    basis: ReducedBasis
+    coefficients: ModalCoefficients
+    system: ModalSystem
+    flow: SlowFlow
+    initial_amplitude: float
+    initial_pattern_angle: float
+    max_step: float
+
+    @classmethod
+    def from_parameters(cls, params: Mapping[str, object],
+                        basis: ReducedBasis | None = None) -> GyroModel:
+        """Build from dotted parameter names; reuse ``basis`` if the structure matches."""
+        config = ResonatorConfig.from_parameters(params)
+        if basis is None or (basis.geometry, basis.material, basis.mode_number) != (
+                config.geometry, config.material, config.mode_number):
+            basis = reduce_structure(config.geometry, config.material, config.mode_number)
+        coeffs = modal_coefficients(basis, config.quality_factor, config.excitation,
+                                    config.defects, config.electrode_coverage)
+        system = ModalSystem.from_coefficients(coeffs)
+        return cls(config=config, basis=basis, coefficients=coeffs, system=system,
+                   flow=SlowFlow.from_system(system),
+                   initial_amplitude=float(params["initial.amplitude"]),
+                   initial_pattern_angle=float(params["initial.pattern_angle"]),
+                   max_step=float(params["integration.max_step"]))
+
+    def retuned(self, params: Mapping[str, object]) -> GyroModel:
+        """A model for new parameter values, reusing the Ritz integrals when possible."""
+        return GyroModel.from_parameters(params, basis=self.basis)
+
+    def initial_state(self) -> np.ndarray:
+        """Slow state of the configured initial standing wave (q = 0)."""
+        return state_for_standing_wave(self.initial_amplitude, self.initial_pattern_angle,
+                                       self.coefficients.mode_number)
+
+    @cached_property
+    def rest_growth_rate(self) -> float:
+        """Growth rate [1/s] of small oscillations (> 0: the pump sustains them)."""
+        return rest_growth_rate(self.system)

@@ -1,0 +1,114 @@
+"""Sensor readout: pattern angle -> rotation-angle estimate and rate output, and health.
+
+The sensor measures the modal pattern angle ``theta`` (continuously unwrapped, period pi).  For
+the ideal linear disk ``dtheta/dt = eta Omega``, so the rotation-angle estimate relative to the
+last reset is ``(theta - theta_0) / eta``; with ``eta < 0`` in this model's sign convention a
+positive rotation about +z gives a positive estimate.  The rate output over an output interval
+is the change of the angle estimate divided by the interval (what a rate-integrating gyro's
+electronics does), so summing ``rate * dt`` reproduces the angle output exactly.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from mrig_sim.dynamics.orbital import PatternAngleUnwrapper, contact_amplitudes, orbital_elements
+
+#: |C| or |S| above this fraction of the gap raises a warning
+NEAR_GAP_FRACTION = 0.8
+#: major semi-axis below this (fraction of the gap) is "low amplitude"
+LOW_AMPLITUDE = 0.01
+#: major semi-axis below this at the end of a run means the oscillation decayed
+DECAYED_AMPLITUDE = 1e-3
+
+
+@dataclass(frozen=True)
+class Reading:
+    """One readout sample (dimensionless amplitudes are fractions of the gap)."""
+
+    major: float               # r
+    quadrature: float          # q
+    energy: float              # E
+    momentum: float            # K = r q
+    modal_angle: float         # theta, unwrapped [rad]
+    physical_angle: float      # theta / n: antinode angle on the disk (case frame) [rad]
+    estimated_angle: float     # rotation estimate since reset [rad]
+    estimated_rate: float      # rate output over the last interval [rad/s]
+    contact_amplitude: float   # max(|C|, |S|) over the fast phase
+
+
+class GyroReadout:
+    """Turns slow states into readings; keep one per run (or per reset)."""
+
+    def __init__(self, eta: float, mode_number: int, state: np.ndarray) -> None:
+        if eta == 0.0:
+            raise ValueError("eta = 0: the pattern does not precess, no rotation readout")
+        self.eta = float(eta)
+        self.mode_number = int(mode_number)
+        self._unwrap = PatternAngleUnwrapper()
+        self.reset(state)
+
+    def reset(self, state: np.ndarray, time: float | None = None) -> None:
+        """Zero the angle estimate at ``state`` (power-on or ~/reset)."""
+        self.theta0 = self._unwrap.reset(orbital_elements(state).wrapped_angle)
+        self._last_angle = 0.0
+        self._last_time = time
+
+    def set_eta(self, eta: float) -> None:
+        """New scale factor (geometry change) without a jump of the angle estimate."""
+        if eta == 0.0:
+            raise ValueError("eta = 0: no rotation readout")
+        current = (self._unwrap.value - self.theta0) / self.eta
+        self.eta = float(eta)
+        self.theta0 = self._unwrap.value - current * self.eta
+
+    def update(self, state: np.ndarray, time: float, instantaneous_rate: float = 0.0,
+               angle_noise: float = 0.0) -> Reading:
+        """Reading at ``time`` [s]; the rate is the angle change since the previous update
+        (``instantaneous_rate`` [rad/s] is used for the first sample after a reset).
+        ``angle_noise`` [rad] is added to the angle estimate (and so enters the rate)."""
+        el = orbital_elements(state)
+        theta = self._unwrap.update(el.wrapped_angle)
+        angle = (theta - self.theta0) / self.eta + angle_noise
+        if self._last_time is not None and time > self._last_time:
+            rate = (angle - self._last_angle) / (time - self._last_time)
+        else:
+            rate = instantaneous_rate
+        self._last_angle, self._last_time = angle, time
+        return Reading(major=el.major, quadrature=el.quadrature, energy=el.energy,
+                       momentum=el.momentum, modal_angle=theta,
+                       physical_angle=theta / self.mode_number, estimated_angle=angle,
+                       estimated_rate=rate, contact_amplitude=max(contact_amplitudes(state)))
+
+
+@dataclass(frozen=True)
+class Health:
+    """Level (``OK``, ``WARN``, ``ERROR``) and the reasons."""
+
+    level: str
+    messages: tuple[str, ...]
+
+    @property
+    def message(self) -> str:
+        return "; ".join(self.messages) if self.messages else "resonator oscillating normally"
+
+
+def assess_health(reading: Reading, stepper_status: str, rest_growth_rate: float) -> Health:
+    """Health of the resonator from a reading, the integrator status and the pump margin."""
+    if stepper_status == "contact" or not math.isfinite(reading.major):
+        return Health("ERROR", ("contact: the rim reached the electrodes (|C| or |S| >= 1); "
+                                "call ~/reset after lowering the voltages",))
+    msgs = []
+    if reading.contact_amplitude > NEAR_GAP_FRACTION:
+        msgs.append(f"amplitude {reading.contact_amplitude:.3f} of the gap is above "
+                    f"{NEAR_GAP_FRACTION}")
+    if reading.major < LOW_AMPLITUDE:
+        msgs.append(f"low amplitude {reading.major:.2e} of the gap: the pattern angle is "
+                    f"ill-defined")
+    if rest_growth_rate < 0.0:
+        msgs.append(f"pump below threshold (small oscillations decay at "
+                    f"{-rest_growth_rate:.1f} 1/s)")
+    return Health("WARN" if msgs else "OK", tuple(msgs))

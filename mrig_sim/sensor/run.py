@@ -1,0 +1,227 @@
+"""Batch run of the virtual gyro without a ROS graph (``mrig-sim simulate``).
+
+The same core as the node: a :class:`~mrig_sim.dynamics.model.GyroModel`, the
+:class:`~mrig_sim.dynamics.stepper.SlowFlowStepper` (``model="averaged"``) or the fast modal
+ODE (``model="full"``, :func:`scipy.integrate.solve_ivp`, slow: ~1e5 fast periods per second
+of simulated time at 4.5 MHz), the :class:`~mrig_sim.sensor.readout.GyroReadout` and a
+:class:`~mrig_sim.sensor.profiles.RateProfile`.  Output samples are taken every
+``1/output_rate`` seconds; step boundaries also fall on every jump of the profile.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from mrig_sim.dynamics.analytic import free_precession_rate, instantaneous_precession_rate
+from mrig_sim.dynamics.model import GyroModel
+from mrig_sim.dynamics.stepper import SlowFlowStepper
+
+from .profiles import RateProfile
+from .readout import DECAYED_AMPLITUDE, GyroReadout
+
+#: fraction of the last constant-rate segment skipped before fitting the precession rate
+SETTLE_FRACTION = 0.5
+
+
+@dataclass
+class RunResult:
+    """Samples of a batch run (arrays of one row per output sample) and its summary."""
+
+    model: GyroModel
+    profile: RateProfile
+    time: np.ndarray
+    true_rate: np.ndarray
+    true_angle: np.ndarray
+    state: np.ndarray                 # (N, 4): a, m, b, n
+    modal_angle: np.ndarray
+    major: np.ndarray
+    quadrature: np.ndarray
+    energy: np.ndarray
+    estimated_angle: np.ndarray
+    estimated_rate: np.ndarray
+    contact_amplitude: np.ndarray
+    status: str
+    message: str
+    summary: dict = field(default_factory=dict)
+
+    CSV_COLUMNS = ("t_s", "true_rate_rad_s", "a", "m", "b", "n", "theta_rad", "r", "q",
+                   "estimated_angle_rad")
+
+    def csv_rows(self) -> np.ndarray:
+        return np.column_stack([self.time, self.true_rate, self.state, self.modal_angle,
+                                self.major, self.quadrature, self.estimated_angle])
+
+
+def _last_constant_window(profile: RateProfile, duration: float,
+                          t_stop: float) -> tuple[float, float, float] | None:
+    segments = [s for s in profile.constant_segments(duration) if s[0] < t_stop]
+    if not segments:
+        return None
+    lo, hi, rate = segments[-1]
+    hi = min(hi, t_stop)
+    return lo + SETTLE_FRACTION * (hi - lo), hi, rate
+
+
+def simulate(params: Mapping[str, object], profile: RateProfile, duration: float,
+             output_rate: float = 1000.0, model: str = "averaged",
+             progress: Callable[[float], None] | None = None) -> RunResult:
+    """Run the gyro for ``duration`` s under ``profile``; samples at ``output_rate`` Hz.
+
+    Stops early with status ``contact`` when the rim reaches the electrodes.  ``progress``
+    (if given) is called with the simulated time after every output sample.
+    """
+    if not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"--duration must be a positive number of seconds, got {duration!r}")
+    if not (math.isfinite(output_rate) and output_rate > 0):
+        raise ValueError(f"--output-rate must be a positive frequency in Hz, got {output_rate!r}")
+    if model not in ("averaged", "full"):
+        raise ValueError(f"--model must be 'averaged' or 'full', got {model!r}")
+    gyro = GyroModel.from_parameters(params)
+    n_out = int(math.floor(duration * output_rate + 1e-9))
+    times = np.arange(n_out + 1) / output_rate
+    x0 = gyro.initial_state()
+    readout = GyroReadout(gyro.coefficients.eta, gyro.coefficients.mode_number, x0)
+    advance = (_averaged_advancer if model == "averaged" else _full_advancer)(gyro, x0)
+    rows, angle, status = [], 0.0, "ok"
+    rate0 = profile.rate(0.0)
+    first = readout.update(x0, 0.0, instantaneous_precession_rate(gyro.flow, x0, rate0)
+                           / gyro.coefficients.eta)
+    rows.append((0.0, rate0, 0.0, x0, first))
+    for k in range(1, n_out + 1):
+        t0, t1 = times[k - 1], times[k]
+        edges = [t0] + profile.breakpoints(t0, t1) + [t1]
+        for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+            r_lo = profile.rate(lo + 1e-12 * max(1.0, lo))   # right limit at a jump
+            r_hi = profile.rate(hi - 1e-12 * max(1.0, hi))   # left limit
+            status = advance(lo, hi, r_lo, r_hi)
+            angle += 0.5 * (r_lo + r_hi) * (hi - lo)
+            if status != "ok":
+                break
+        x = advance.state()
+        reading = readout.update(x, t1)
+        rows.append((t1, profile.rate(t1), angle, x, reading))
+        if progress is not None:
+            progress(t1)
+        if status != "ok":
+            break
+    return _result(gyro, profile, duration, rows, status)
+
+
+def _result(gyro: GyroModel, profile: RateProfile, duration: float, rows: list,
+            status: str) -> RunResult:
+    t = np.array([r[0] for r in rows])
+    res = RunResult(
+        model=gyro, profile=profile, time=t, true_rate=np.array([r[1] for r in rows]),
+        true_angle=np.array([r[2] for r in rows]), state=np.array([r[3] for r in rows]),
+        modal_angle=np.array([r[4].modal_angle for r in rows]),
+        major=np.array([r[4].major for r in rows]),
+        quadrature=np.array([r[4].quadrature for r in rows]),
+        energy=np.array([r[4].energy for r in rows]),
+        estimated_angle=np.array([r[4].estimated_angle for r in rows]),
+        estimated_rate=np.array([r[4].estimated_rate for r in rows]),
+        contact_amplitude=np.array([r[4].contact_amplitude for r in rows]),
+        status=status, message="")
+    if status == "contact":
+        res.message = (f"contact at t = {t[-1]:.6g} s: the rim reached the electrodes "
+                       f"(max |C|, |S| >= 1); lower excitation.ac_voltage / dc_voltage")
+    elif res.major[-1] < DECAYED_AMPLITUDE:
+        res.status = "decayed"
+        res.message = (f"the oscillation decayed (r = {res.major[-1]:.2e} < "
+                       f"{DECAYED_AMPLITUDE:g} of the gap): the pump is below threshold "
+                       f"(growth rate {gyro.rest_growth_rate:.1f} 1/s)")
+    res.summary = summarize(res, duration)
+    return res
+
+
+def summarize(res: RunResult, duration: float) -> dict:
+    """The ``--json`` summary (see ``mrig-sim simulate --help``)."""
+    coeffs = res.model.coefficients
+    window = _last_constant_window(res.profile, duration, float(res.time[-1]))
+    measured = analytic = math.nan
+    seg = None
+    if window is not None:
+        lo, hi, rate = window
+        sel = (res.time >= lo - 1e-12) & (res.time <= hi + 1e-12)
+        if np.count_nonzero(sel) >= 3:
+            tt, th = res.time[sel], res.modal_angle[sel]
+            measured = float(np.polyfit(tt - tt[0], th, 1)[0])
+            analytic = float(np.mean([free_precession_rate(coeffs, rate, r, q) for r, q in
+                                      zip(res.major[sel], res.quadrature[sel], strict=True)]))
+            seg = {"t_start": lo, "t_end": hi, "true_rate_rad_s": rate}
+    return {
+        "status": res.status,
+        "message": res.message,
+        "duration_s": float(res.time[-1]),
+        "samples": int(len(res.time)),
+        "true_angle_rad": float(res.true_angle[-1]),
+        "estimated_angle_rad": float(res.estimated_angle[-1]),
+        "measured_precession_rate_rad_s": measured,
+        "analytic_precession_rate_rad_s": analytic,
+        "analytic_linear_rate_rad_s": (coeffs.eta * seg["true_rate_rad_s"] if seg else math.nan),
+        "rate_segment": seg,
+        "energy": float(res.energy[-1]),
+        "quadrature": float(res.quadrature[-1]),
+        "amplitude_max": float(np.max(res.contact_amplitude)),
+        "eta": coeffs.eta,
+        "detuning": coeffs.detuning,
+    }
+
+
+class _Advancer(Protocol):
+    """Advances a model over [t0, t1] with the rate going linearly from r0 to r1."""
+
+    def __call__(self, t0: float, t1: float, r0: float, r1: float) -> str: ...
+
+    def state(self) -> np.ndarray: ...
+
+
+def _averaged_advancer(gyro: GyroModel, x0: np.ndarray) -> _Advancer:
+    stepper = SlowFlowStepper(gyro.flow, x0, max_step=gyro.max_step)
+
+    class Averaged:
+        def __call__(self, t0, t1, r0, r1):
+            return stepper.step(t1 - t0, r0, r1)
+
+        def state(self):
+            return stepper.state
+
+    return Averaged()
+
+
+def _full_advancer(gyro: GyroModel, x0: np.ndarray) -> _Advancer:
+    system = gyro.system
+    w, nu = system.omega, system.nu
+    y = np.array([x0[0], x0[2], nu * x0[1], nu * x0[3]])   # psi = 0 at t = 0
+    holder = {"y": y, "tau": 0.0}
+
+    def slow(yv: np.ndarray, tau: float) -> np.ndarray:
+        psi = nu * tau
+        c, s = math.cos(psi), math.sin(psi)
+        return np.array([yv[0] * c - yv[2] / nu * s, yv[0] * s + yv[2] / nu * c,
+                         yv[1] * c - yv[3] / nu * s, yv[1] * s + yv[3] / nu * c])
+
+    class Full:
+        def __call__(self, t0, t1, r0, r1):
+            tau0, tau1 = w * t0, w * t1
+
+            def rhs(tau, yy):
+                frac = (tau - tau0) / (tau1 - tau0)
+                return system.full_rhs(tau, yy, (r0 + (r1 - r0) * frac) / w)
+
+            sol = solve_ivp(rhs, (tau0, tau1), holder["y"], method="DOP853", rtol=1e-10,
+                            atol=1e-12)
+            holder["y"], holder["tau"] = sol.y[:, -1], tau1
+            if max(abs(holder["y"][0]), abs(holder["y"][1])) >= 1.0:
+                return "contact"
+            return "ok"
+
+        def state(self):
+            return slow(holder["y"], holder["tau"])
+
+    return Full()
