@@ -13,7 +13,9 @@ with ``tau = omega t`` and ``q = (C, S)`` the rim displacements over the gap.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -84,11 +86,33 @@ class ModalSystem:
         """Tensor of F3 at a given V^2."""
         return self.geometric_cubic - 1.5 * self.electrostatic * volt2 * ISOTROPIC_CUBIC
 
-    def full_rhs(self, tau: float, y: np.ndarray, rate_hat: float) -> np.ndarray:
-        """d/dtau of y = (C, S, C', S') for the dimensionless base rate Omega/omega."""
-        q, dq = y[:2], y[2:]
-        volt2 = self.voltage_squared_at(self.nu * tau)
-        cubic = np.einsum("ijkl,j,k,l->i", self.cubic_tensor_at(volt2), q, q, q)
-        force = (self.damping * dq + rate_hat * 2.0 * self.eta * (J @ dq)
-                 + (self.stiffness - self.electrostatic * volt2 * np.eye(2)) @ q + cubic)
-        return np.concatenate([dq, -self.mass_inverse @ force])
+    def full_rhs(self, tau: float, y: np.ndarray, rate_hat: float) -> list[float]:
+        """d/dtau of y = (C, S, C', S') for the dimensionless base rate Omega/omega.
+
+        Scalar arithmetic (this is called ~40 times per fast period by solve_ivp).
+        """
+        c, s, dc, ds = (float(v) for v in y)
+        p0, p1, p2 = self.voltage_squared
+        psi = self.nu * tau
+        volt2 = p0 + p1 * math.sin(2.0 * psi) + p2 * math.cos(4.0 * psi)
+        g = self._geometric_monomials
+        el = -1.5 * self.electrostatic * volt2
+        c3, c2s, cs2, s3 = c * c * c, c * c * s, c * s * s, s * s * s
+        f_c = g[0] * c3 + g[1] * c2s + g[2] * cs2 + g[3] * s3 + el * (c3 + cs2)
+        f_s = g[4] * c3 + g[5] * c2s + g[6] * cs2 + g[7] * s3 + el * (c2s + s3)
+        k = self.stiffness
+        soft = self.electrostatic * volt2
+        gyro = 2.0 * self.eta * rate_hat
+        f_c += self.damping * dc + gyro * ds + (k[0, 0] - soft) * c + k[0, 1] * s
+        f_s += self.damping * ds - gyro * dc + k[1, 0] * c + (k[1, 1] - soft) * s
+        mi = self.mass_inverse
+        return [dc, ds, -(mi[0, 0] * f_c + mi[0, 1] * f_s), -(mi[1, 0] * f_c + mi[1, 1] * f_s)]
+
+    @cached_property
+    def _geometric_monomials(self) -> tuple[float, ...]:
+        """grad P4 on (C^3, C^2 S, C S^2, S^3) for the C and the S component."""
+        t = self.geometric_cubic
+        out = []
+        for i in range(2):
+            out += [t[i, 0, 0, 0], 3.0 * t[i, 0, 0, 1], 3.0 * t[i, 0, 1, 1], t[i, 1, 1, 1]]
+        return tuple(float(v) for v in out)

@@ -1,0 +1,130 @@
+"""Precession of the standing wave: ideal linear disk, nonlinear drift (eq. 4.7), parametric
+excitation on ideal and defective disks."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from mrig_sim.dynamics.analytic import free_precession_rate
+from mrig_sim.dynamics.model import GyroModel
+from mrig_sim.dynamics.orbital import PatternAngleUnwrapper, orbital_elements
+from mrig_sim.dynamics.slow_flow import SlowFlow
+from mrig_sim.dynamics.stepper import SlowFlowStepper
+from mrig_sim.dynamics.system import ModalSystem
+from mrig_sim.params import ParameterSet
+from mrig_sim.resonator.parameters import Defects, Excitation
+from mrig_sim.resonator.reduction import modal_coefficients
+from mrig_sim.sensor.profiles import parse_profile
+from mrig_sim.sensor.run import simulate
+
+
+def run_theta(flow, x0, rate, duration, dt=1e-3):
+    st = SlowFlowStepper(flow, x0)
+    unwrap = PatternAngleUnwrapper(orbital_elements(x0).wrapped_angle)
+    ts, th, rq = [0.0], [unwrap.value], []
+    for i in range(int(round(duration / dt))):
+        st.step(dt, rate)
+        el = orbital_elements(st.state)
+        ts.append((i + 1) * dt)
+        th.append(unwrap.update(el.wrapped_angle))
+        rq.append(el.major * el.quadrature)
+    return np.array(ts), np.array(th), np.array(rq), st
+
+
+def test_free_precession_of_the_ideal_linear_disk(table1_basis):
+    # no voltages, no nonlinearity (A8 = 0): the pattern precesses at eta * Omega exactly
+    coeffs = replace(modal_coefficients(table1_basis, 68230.0, Excitation(0.0, 0.0, 0.0, "fixed"),
+                                        Defects()), quartic=np.zeros(5))
+    flow = SlowFlow.from_system(ModalSystem.from_coefficients(coeffs))
+    rate = 3.0
+    x0 = np.array([0.3, 0.0, 0.0, 0.0])
+    t, theta, _, _ = run_theta(flow, x0, rate, 0.5)
+    modal_rate = np.polyfit(t, theta, 1)[0]
+    assert modal_rate == pytest.approx(coeffs.eta * rate, rel=1e-6)
+    bryan = table1_basis.eta / 3
+    assert modal_rate / 3 == pytest.approx(bryan * rate, rel=1e-6)       # physical angle
+    estimate = (theta - theta[0]) / coeffs.eta
+    assert estimate[-1] == pytest.approx(rate * t[-1], rel=1e-6)        # = true angle
+
+
+def test_nonlinear_drift_matches_eq_4_7(table1_basis):
+    # free oscillations (W = 5 V static, no pump) on an elliptic orbit: q != 0 drifts
+    coeffs = modal_coefficients(table1_basis, 1e12, Excitation(5.0, 0.0, 0.0, "fixed"),
+                                Defects())
+    flow = SlowFlow.from_system(ModalSystem.from_coefficients(coeffs))
+    big_a, big_b = 0.3, 0.15                      # |A|, |B|: r = 0.45, q = 0.15
+    x0 = np.array([big_a + big_b, 0.0, 0.0, big_a - big_b])   # A = (a+n)/2, B = (a-n)/2
+    el = orbital_elements(x0)
+    assert (el.major, el.quadrature) == pytest.approx((0.45, 0.15))
+    for rate in (0.0, 10.0):
+        t, theta, rq, _ = run_theta(flow, x0, rate, 0.2, dt=1e-4)
+        measured = np.polyfit(t, theta, 1)[0]
+        # (4.7) on the mean r q of the window (r q decays by omega/Q t ~ 6e-6 over it)
+        expected = free_precession_rate(coeffs, rate, 1.0, float(np.mean(rq)))
+        assert abs(expected - coeffs.eta * rate) > 10.0         # the nonlinear term dominates
+        assert np.ptp(rq) < 1e-5 * rq[0]        # r q conserved up to damping omega/Q t ~ 6e-6
+        assert measured == pytest.approx(expected, rel=1e-6)  # decay within the window ~6e-6
+
+
+def test_default_configuration_sustains_a_precessing_standing_wave():
+    params = ParameterSet()
+    res = simulate(params, parse_profile("constant:10"), 0.5, 1000.0)
+    assert res.status == "ok"
+    assert res.major[-1] > 0.3 and abs(res.quadrature[-1]) < 1e-9
+    assert res.summary["measured_precession_rate_rad_s"] == pytest.approx(
+        res.model.coefficients.eta * 10.0, rel=1e-6)
+    assert res.estimated_angle[-1] == pytest.approx(5.0, rel=1e-6)
+
+
+@pytest.mark.parametrize("updates", [
+    {"excitation.dc_voltage": 8.0}, {"excitation.dc_voltage": 14.0},
+    {"excitation.ac_voltage": 2.5}, {"excitation.ac_voltage": 5.0}])
+@pytest.mark.parametrize("rate", [-20.0, 2.0, 15.0])
+def test_parametric_excitation_keeps_eta_omega_on_the_ideal_disk(updates, rate):
+    """Every term of the ideal disk's modal equations is invariant under a rotation of
+    (C, S); in the frame turning at eta Omega the Coriolis term cancels exactly (first-order
+    averaging), so the locked pumped wave precesses at eta Omega whatever W, dW, Omega are
+    (docs/model.md, section 6).  The residual ~1e-9 relative is the RK4 error."""
+    params = ParameterSet().updated(updates)
+    res = simulate(params, parse_profile(f"constant:{rate}"), 0.4, 500.0)
+    assert res.status == "ok"
+    ratio = res.summary["measured_precession_rate_rad_s"] / (res.model.coefficients.eta * rate)
+    assert ratio == pytest.approx(1.0, abs=1e-6)
+
+
+def mean_rate(params, rate, duration, settle):
+    res = simulate(params, parse_profile(f"constant:{rate}"), duration, 200.0)
+    sel = res.time >= settle
+    return (res.modal_angle[sel][-1] - res.modal_angle[sel][0]) / (
+        res.time[sel][-1] - res.time[sel][0]), res
+
+
+def test_defects_lock_the_pattern_below_a_threshold_rate():
+    """A density defect splits the pair; with the pump it pins the pattern to an axis when
+    |eta Omega| is below a lock-in rate (Adler-like), and the mean rate tends to eta Omega
+    well above it, the deficit falling like (lock-in / eta Omega)^2."""
+    params = ParameterSet({"defects.density_amplitude": 1e-6})
+    eta = GyroModel.from_parameters(params).coefficients.eta
+    locked, _ = mean_rate(params, 2.0, 2.0, 1.0)
+    assert abs(locked) < 0.05 * abs(eta * 2.0)
+    fast = [mean_rate(params, w, 3.0, 1.0)[0] / (eta * w) for w in (60.0, 120.0)]
+    deficit = [1.0 - r for r in fast]
+    assert 0.0 < deficit[1] < deficit[0] < 0.1
+    assert deficit[0] / deficit[1] == pytest.approx(4.0, rel=0.35)
+
+
+def test_status_decayed_below_threshold_and_contact_above():
+    low = simulate(ParameterSet({"excitation.ac_voltage": 1.0}), parse_profile("constant:1"),
+                   0.2, 1000.0)
+    assert low.status == "decayed" and "threshold" in low.message
+    high = simulate(ParameterSet({"excitation.ac_voltage": 12.0}), parse_profile("constant:1"),
+                    0.5, 1000.0)
+    assert high.status == "contact" and "contact" in high.message
+    assert high.summary["amplitude_max"] >= 1.0
+    for arr in (high.state, high.estimated_angle, high.estimated_rate, high.energy):
+        assert np.all(np.isfinite(arr))
+    assert math.isfinite(high.summary["measured_precession_rate_rad_s"])
