@@ -97,6 +97,11 @@ class SlowFlowStepper:
         """Current (a, m, b, n) as a new array."""
         return np.array(self._x)
 
+    @property
+    def state_tuple(self) -> tuple[float, float, float, float]:
+        """Current (a, m, b, n) as a tuple of floats (no array allocation)."""
+        return self._x
+
     def set_flow(self, flow: SlowFlow) -> None:
         """Swap in the vector field of new parameters (takes effect at the next step)."""
         self._rhs = compile_rhs(flow)

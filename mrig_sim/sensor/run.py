@@ -20,10 +20,11 @@ from scipy.integrate import solve_ivp
 
 from mrig_sim.dynamics.analytic import free_precession_rate, instantaneous_precession_rate
 from mrig_sim.dynamics.model import GyroModel
+from mrig_sim.dynamics.orbital import orbital_elements_array
 from mrig_sim.dynamics.stepper import SlowFlowStepper
 
 from .profiles import RateProfile
-from .readout import DECAYED_AMPLITUDE, GyroReadout
+from .readout import DECAYED_AMPLITUDE
 
 #: fraction of the last constant-rate segment skipped before fitting the precession rate
 SETTLE_FRACTION = 0.5
@@ -74,7 +75,9 @@ def simulate(params: Mapping[str, object], profile: RateProfile, duration: float
     """Run the gyro for ``duration`` s under ``profile``; samples at ``output_rate`` Hz.
 
     Stops early with status ``contact`` when the rim reaches the electrodes.  ``progress``
-    (if given) is called with the simulated time after every output sample.
+    (if given) is called with the simulated time after every output sample.  The readout
+    (pattern angle, estimates, elements) is computed for all samples at the end, vectorised;
+    it is the same arithmetic as :class:`~mrig_sim.sensor.readout.GyroReadout`.
     """
     if not (math.isfinite(duration) and duration > 0):
         raise ValueError(f"--duration must be a positive number of seconds, got {duration!r}")
@@ -86,46 +89,48 @@ def simulate(params: Mapping[str, object], profile: RateProfile, duration: float
     n_out = int(math.floor(duration * output_rate + 1e-9))
     times = np.arange(n_out + 1) / output_rate
     x0 = gyro.initial_state()
-    readout = GyroReadout(gyro.coefficients.eta, gyro.coefficients.mode_number, x0)
     advance = (_averaged_advancer if model == "averaged" else _full_advancer)(gyro, x0)
-    rows, angle, status = [], 0.0, "ok"
-    rate0 = profile.rate(0.0)
-    first = readout.update(x0, 0.0, instantaneous_precession_rate(gyro.flow, x0, rate0)
-                           / gyro.coefficients.eta)
-    rows.append((0.0, rate0, 0.0, x0, first))
+    piecewise_constant = profile.kind in ("steps", "constant")
+    states, angles, rates = [tuple(x0)], [0.0], [profile.rate(0.0)]
+    angle, status = 0.0, "ok"
     for k in range(1, n_out + 1):
-        t0, t1 = times[k - 1], times[k]
+        t0, t1 = float(times[k - 1]), float(times[k])
         edges = [t0] + profile.breakpoints(t0, t1) + [t1]
         for lo, hi in zip(edges[:-1], edges[1:], strict=True):
-            r_lo = profile.rate(lo + 1e-12 * max(1.0, lo))   # right limit at a jump
-            r_hi = profile.rate(hi - 1e-12 * max(1.0, hi))   # left limit
+            r_lo = profile.rate(lo)                         # right limit at a step
+            r_hi = r_lo if piecewise_constant else profile.rate(hi)
             status = advance(lo, hi, r_lo, r_hi)
             angle += 0.5 * (r_lo + r_hi) * (hi - lo)
             if status != "ok":
                 break
-        x = advance.state()
-        reading = readout.update(x, t1)
-        rows.append((t1, profile.rate(t1), angle, x, reading))
+        states.append(advance.state())
+        angles.append(angle)
+        rates.append(profile.rate(t1))
         if progress is not None:
             progress(t1)
         if status != "ok":
             break
-    return _result(gyro, profile, duration, rows, status)
+    return _result(gyro, profile, duration, times[:len(states)], np.array(states),
+                   np.array(angles), np.array(rates), status)
 
 
-def _result(gyro: GyroModel, profile: RateProfile, duration: float, rows: list,
+def _result(gyro: GyroModel, profile: RateProfile, duration: float, t: np.ndarray,
+            states: np.ndarray, true_angle: np.ndarray, true_rate: np.ndarray,
             status: str) -> RunResult:
-    t = np.array([r[0] for r in rows])
+    coeffs = gyro.coefficients
+    el = orbital_elements_array(states)
+    theta = el["theta"]
+    estimated = (theta - theta[0]) / coeffs.eta
+    est_rate = np.empty_like(estimated)
+    est_rate[1:] = np.diff(estimated) / np.diff(t) if len(t) > 1 else 0.0
+    first = instantaneous_precession_rate(gyro.flow, states[0], float(true_rate[0]))
+    est_rate[0] = first / coeffs.eta if math.isfinite(first) else 0.0
+    contact = np.maximum(np.hypot(states[:, 0], states[:, 1]), np.hypot(states[:, 2],
+                                                                      states[:, 3]))
     res = RunResult(
-        model=gyro, profile=profile, time=t, true_rate=np.array([r[1] for r in rows]),
-        true_angle=np.array([r[2] for r in rows]), state=np.array([r[3] for r in rows]),
-        modal_angle=np.array([r[4].modal_angle for r in rows]),
-        major=np.array([r[4].major for r in rows]),
-        quadrature=np.array([r[4].quadrature for r in rows]),
-        energy=np.array([r[4].energy for r in rows]),
-        estimated_angle=np.array([r[4].estimated_angle for r in rows]),
-        estimated_rate=np.array([r[4].estimated_rate for r in rows]),
-        contact_amplitude=np.array([r[4].contact_amplitude for r in rows]),
+        model=gyro, profile=profile, time=t, true_rate=true_rate, true_angle=true_angle,
+        state=states, modal_angle=theta, major=el["r"], quadrature=el["q"], energy=el["E"],
+        estimated_angle=estimated, estimated_rate=est_rate, contact_amplitude=contact,
         status=status, message="")
     if status == "contact":
         res.message = (f"contact at t = {t[-1]:.6g} s: the rim reached the electrodes "
@@ -189,7 +194,7 @@ def _averaged_advancer(gyro: GyroModel, x0: np.ndarray) -> _Advancer:
             return stepper.step(t1 - t0, r0, r1)
 
         def state(self):
-            return stepper.state
+            return stepper.state_tuple
 
     return Averaged()
 
@@ -222,6 +227,6 @@ def _full_advancer(gyro: GyroModel, x0: np.ndarray) -> _Advancer:
             return "ok"
 
         def state(self):
-            return slow(holder["y"], holder["tau"])
+            return tuple(slow(holder["y"], holder["tau"]))
 
     return Full()
