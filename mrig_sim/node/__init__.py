@@ -1,0 +1,9 @@
+"""The ROS 2 node ``mrig_gyro`` (executable ``mrig_gyro_node``, or ``python -m mrig_sim.node``).
+
+Modules: :mod:`.gyro_node` (the node class, a thin shell over
+:class:`mrig_sim.sensor.core.GyroCore`), :mod:`.messages` (pure message builders and the
+topic table, shared with offline bag writing), :mod:`.parameters` (descriptors from the
+schema), :mod:`.inputs` (rate input and step timing, ROS-free), :mod:`.recorder` (bag
+recording), :mod:`.harness` (starting the node in a subprocess for tests and benchmarks),
+:mod:`.main` (entry point). Importing this package does not import rclpy.
+"""

@@ -1,0 +1,396 @@
+"""``GyroNode``: the ROS 2 shell around :class:`mrig_sim.sensor.core.GyroCore` (no physics here).
+
+One timer on the node clock (``publish_rate`` Hz) does, per tick: apply accepted parameter
+changes (a structure change is prepared in a worker thread and swapped in when ready), turn
+the clock advance into an integration interval (:class:`~mrig_sim.node.inputs.StepClock`:
+nothing while /clock is paused, a jump clamped to ``time.max_jump``), integrate the true rate
+over it piecewise (messages take effect at their arrival time), sample the sensor and publish
+(and record) the messages built by :mod:`mrig_sim.node.messages`. A 1 Hz timer on the steady
+clock publishes ``/diagnostics`` (also while sim time is paused) and flushes the bag.
+
+Parameters are declared from the schema (:mod:`mrig_sim.node.parameters`); the on-set callback
+validates a whole request against the latest accepted set (atomic: one bad value rejects the
+request, nothing changes) and returns the :class:`~mrig_sim.params.ParameterError` message
+(which names the parameter and its range) as the reason. Out-of-range and NaN values are already
+refused by rclpy against the descriptor ranges (reason ``Parameter X out of range ...``), wrong
+types by rclpy (``Wrong parameter type ...``), unknown names by rclpy (undeclared).
+
+Service ``~/reset`` (std_srvs/Trigger): re-initialise the standing wave and zero the angle.
+"""
+
+from __future__ import annotations
+
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_srvs.srv import Trigger
+
+from mrig_sim.params import ALL_SPECS, SPECS_BY_NAME, ParameterError, ParameterSet
+from mrig_sim.params.values import NODE_NAME
+from mrig_sim.recording import RecordingError
+from mrig_sim.sensor.core import GyroCore
+from mrig_sim.sensor.errors import ProfileError
+from mrig_sim.sensor.profiles import parse_profile
+
+from .inputs import ProfileRateInput, StepClock, TopicRateInput
+from .messages import (
+    RATE_INPUT_TYPES,
+    TOPICS,
+    diagnostics_message,
+    resonator_values,
+    sample_messages,
+    worst_level,
+)
+from .parameters import coerce_overrides, declarations, schema_updates
+from .recorder import NodeRecorder
+
+_THROTTLE = 2.0  # s between repeated warnings of one kind
+
+
+def _period(params) -> float:
+    return 1.0 / float(params["publish_rate"])
+
+
+class GyroNode(Node):
+    """The ``mrig_gyro`` node (see the module docstring). Raises ParameterError / ProfileError
+    from the constructor when the start parameters are invalid."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        overrides = getattr(self, "_parameter_overrides", None)
+        if isinstance(overrides, dict):
+            coerce_overrides(overrides)
+            unknown = sorted(n for n in overrides if n not in SPECS_BY_NAME
+                             and n != "use_sim_time" and not n.startswith("qos_overrides."))
+            for name in unknown:
+                self.get_logger().warning(f"ignoring unknown parameter {name!r} (not in the "
+                                          f"schema; 'mrig-sim params' lists the names)")
+        self.declare_parameters("", declarations())
+        params = ParameterSet({s.name: self.get_parameter(s.name).value for s in ALL_SPECS})
+        if params["rate_input.source"] == "profile":
+            parse_profile(str(params["rate_input.profile"]), duration=None)
+
+        self._core = GyroCore(params)
+        self._target = params          # latest accepted parameter set
+        self._applied = params         # what the core runs with
+        self._rebuild = None           # (params, future, t_start) of a structure change
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mrig_rebuild")
+        self._last_rebuild_s = 0.0
+        self._rebuilds = 0
+        self._rebuild_error = ""
+        self._changes_applied = 0
+        self._step_error = ""
+        self._published = 0
+        self._last_sample = None
+        self._origin: float | None = None
+        self._dropped_reported = 0
+        self._closed = False
+
+        clock = self.get_clock()
+        self._steps = StepClock(float(params["time.max_jump"]), clock.now().nanoseconds)
+        self._pubs = {key: self.create_publisher(spec.msg_class, spec.name, spec.rclpy_qos())
+                      for key, spec in TOPICS.items()}
+        self._fqn = self.get_fully_qualified_name()
+        self._sub = None
+        self._input_type = None
+        self._topic_input = TopicRateInput(float(params["rate_input.timeout"]),
+                                           float(params["rate_input.max_rate"]))
+        self._profile_input = None
+        self._setup_input(params)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+
+        self._recorder: NodeRecorder | None = None
+        if params["recording.enabled"]:
+            self._recorder = self._open_recording(params)   # RecordingError/OSError: fatal
+
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._step_timer = self.create_timer(_period(params), self._on_step)
+        self._diag_timer = self.create_timer(1.0, self._on_diagnostics,
+                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(
+            f"mrig_gyro up: {params['publish_rate']:g} Hz on {self._pubs['imu'].topic_name}, "
+            f"rate input {params['rate_input.source']}"
+            + (f" ({self._sub.topic_name}, {params['rate_input.type']})" if self._sub else
+               f" ({params['rate_input.profile']})")
+            + (f", recording to {self._recorder.path}" if self._recorder else ""))
+
+    # -- accessors (tests, tools) ------------------------------------------------------------
+    @property
+    def core(self) -> GyroCore:
+        return self._core
+
+    @property
+    def published_count(self) -> int:
+        return self._published
+
+    # -- input -------------------------------------------------------------------------------
+    def _setup_input(self, params) -> None:
+        """(Re)create the rate source for ``params`` (subscription only in topic mode)."""
+        self._topic_input.timeout = float(params["rate_input.timeout"])
+        self._topic_input.max_rate = float(params["rate_input.max_rate"])
+        if params["rate_input.source"] == "profile":
+            profile = parse_profile(str(params["rate_input.profile"]), duration=None)
+            self._profile_input = ProfileRateInput(profile, self._origin)
+            if self._sub is not None:
+                self.destroy_subscription(self._sub)
+                self._sub, self._input_type = None, None
+            return
+        self._profile_input = None
+        kind = RATE_INPUT_TYPES[str(params["rate_input.type"])]
+        if self._sub is not None and self._input_type is kind:
+            return
+        if self._sub is not None:
+            self.destroy_subscription(self._sub)
+        self._input_type = kind
+        self._sub = self.create_subscription(kind.spec.msg_class, kind.spec.name, self._on_rate,
+                                             kind.spec.rclpy_qos())
+        if getattr(self, "_recorder", None) is not None:
+            self._recorder.set_input(self._sub.topic_name, kind.spec)
+
+    def _on_rate(self, msg) -> None:
+        t_ns = self.get_clock().now().nanoseconds
+        if self._recorder is not None:
+            self._recorder.write_input(msg, t_ns)
+        why = self._topic_input.offer(self._steps.seconds(t_ns), self._input_type.rate_of(msg))
+        if why is not None:
+            self.get_logger().warning(
+                f"dropped an angular_rate message: {why} ({self._topic_input.dropped} dropped "
+                f"so far)", throttle_duration_sec=_THROTTLE)
+
+    # -- the step ----------------------------------------------------------------------------
+    def _on_step(self) -> None:
+        now_ns = self.get_clock().now().nanoseconds
+        tick = self._steps.tick(now_ns)
+        if tick is None:
+            return                      # clock did not move (paused sim time)
+        self._apply_pending()
+        if self._origin is None:
+            self._origin = tick.t1
+            self._topic_input.origin = tick.t1
+            if self._profile_input is not None:
+                self._profile_input.origin = tick.t1
+        if tick.clamped > 0.0:
+            self.get_logger().warning(
+                f"clock jumped {tick.clamped + tick.dt:.3f} s; integrating only "
+                f"time.max_jump = {tick.dt:g} s", throttle_duration_sec=_THROTTLE)
+        elif tick.backwards > 0.0:
+            self.get_logger().warning(f"clock went back {tick.backwards:.3f} s; re-anchored",
+                                      throttle_duration_sec=_THROTTLE)
+        source = self._profile_input if self._profile_input is not None else self._topic_input
+        core = self._core
+        if tick.dt > 0.0:
+            try:
+                for t0, t1, r0, r1 in source.segments(tick.t0, tick.t1):
+                    core.advance(t1 - t0, r0, r1)
+            except Exception as exc:  # noqa: BLE001  (keep publishing; reported in diagnostics)
+                self._step_error = f"integration failed: {exc}"
+                self.get_logger().error(self._step_error, throttle_duration_sec=_THROTTLE)
+        sample = core.sample()
+        self._last_sample = sample
+        msgs = sample_messages(sample, core.state, core.params, now_ns)
+        rec = self._recorder
+        for key, msg in msgs.items():
+            self._pubs[key].publish(msg)
+            if rec is not None:
+                rec.write(key, msg, now_ns)
+        self._published += 1
+
+    # -- parameters --------------------------------------------------------------------------
+    def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        """Validate the whole request (atomic); side effects only when it is accepted."""
+        updates = schema_updates(parameters)
+        if not updates:
+            return SetParametersResult(successful=True)
+        old = self._target
+        try:
+            new = old.updated(updates)
+            if new["rate_input.source"] == "profile" and (
+                    "rate_input.profile" in updates or "rate_input.source" in updates):
+                parse_profile(str(new["rate_input.profile"]), duration=None)
+        except (ParameterError, ProfileError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        reason = self._recording_rule(old, new)
+        if reason:
+            return SetParametersResult(successful=False, reason=reason)
+        now_ns = self.get_clock().now().nanoseconds
+        if new["recording.enabled"] and not old["recording.enabled"]:
+            try:
+                self._recorder = self._open_recording(new)
+            except (RecordingError, OSError) as exc:
+                return SetParametersResult(successful=False,
+                                           reason=f"recording.enabled: cannot open the bag: {exc}")
+        self._target = new
+        if self._recorder is not None:
+            self._recorder.write_parameter_event(now_ns, changed={p.name: p.value
+                                                                  for p in parameters})
+        if old["recording.enabled"] and not new["recording.enabled"]:
+            self._close_recording()
+        return SetParametersResult(successful=True)
+
+    def _recording_rule(self, old, new) -> str:
+        if not (old["recording.enabled"] and new["recording.enabled"]):
+            return ""
+        if new["recording.path"] != old["recording.path"]:
+            return ("recording.path: cannot change while recording (set recording.enabled "
+                    "to false first)")
+        if self._sub is not None and new["rate_input.source"] == "topic" and (
+                new["rate_input.type"] != old["rate_input.type"]):
+            return ("rate_input.type: cannot change while recording (a bag topic has one "
+                    "type); set recording.enabled to false first")
+        return ""
+
+    def _apply_pending(self) -> None:
+        """Bring the core to the latest accepted set (called at a step boundary)."""
+        core = self._core
+        if self._rebuild is not None:
+            params, future, started = self._rebuild
+            if not future.done():
+                return
+            self._rebuild = None
+            try:
+                model = future.result()
+            except Exception as exc:  # noqa: BLE001
+                self._rebuild_failed(params, exc)
+                return
+            self._last_rebuild_s = time.monotonic() - started
+            self._rebuilds += 1
+            self._rebuild_error = ""
+            self._commit(params, model)
+        target = self._target
+        if target is self._applied:
+            return
+        if core.needs_rebuild(self._applied, target):
+            self._rebuild = (target, self._pool.submit(core.prepare, target), time.monotonic())
+            return
+        names = self._applied.changed_names(target)
+        only_node = all(SPECS_BY_NAME[n].group == "node" for n in names)
+        self._commit(target, core.model if only_node else None)
+
+    def _commit(self, new: ParameterSet, model) -> None:
+        old = self._applied
+        self._core.apply(new, model)
+        self._applied = new
+        self._changes_applied += 1
+        changed = old.changed_names(new)
+        if "publish_rate" in changed:
+            self._step_timer.timer_period_ns = int(round(_period(new) * 1e9))
+        if "time.max_jump" in changed:
+            self._steps.max_jump = float(new["time.max_jump"])
+        if changed & {"rate_input.source", "rate_input.type", "rate_input.profile",
+                      "rate_input.timeout", "rate_input.max_rate"}:
+            self._setup_input(new)
+
+    def _rebuild_failed(self, params, exc: Exception) -> None:
+        """A structure change could not be solved: keep running, revert the parameters."""
+        self._rebuild_error = f"parameter change not applied (model rebuild failed: {exc})"
+        self.get_logger().error(self._rebuild_error + "; reverting to the running values")
+        applied = self._applied
+        revert = [Parameter(n, value=applied[n]) for n in applied.changed_names(params)]
+        self._target = applied
+        if revert:
+            self.set_parameters(revert)
+
+    # -- service -----------------------------------------------------------------------------
+    def _on_reset(self, request, response):
+        self._core.reset()
+        self._step_error = ""
+        response.success = True
+        response.message = ("standing wave re-initialised (initial.amplitude, "
+                            "initial.pattern_angle), angle estimate zeroed")
+        self.get_logger().info("~/reset: " + response.message)
+        return response
+
+    # -- diagnostics -------------------------------------------------------------------------
+    def diagnostic_status(self) -> tuple[str, str, list[tuple[str, object]]]:
+        """(level, message, key-values) of the node now."""
+        core, sample = self._core, self._last_sample
+        params = core.params
+        if sample is None:
+            return ("WARN", "no step yet (is the clock running? with use_sim_time, /clock)",
+                    [("imu published", 0)])
+        health = core.health(sample)
+        levels, messages = [health.level], list(health.messages)
+        t = self._steps.seconds(self.get_clock().now().nanoseconds)
+        topic_mode = self._profile_input is None
+        timed_out = topic_mode and self._topic_input.timed_out(t)
+        if timed_out:
+            levels.append("WARN")
+            messages.append(f"input timeout: no angular_rate message for more than "
+                            f"{self._topic_input.timeout:g} s, holding 0 rad/s")
+        dropped = self._topic_input.dropped
+        if dropped > self._dropped_reported:
+            levels.append("WARN")
+            messages.append(f"{dropped - self._dropped_reported} angular_rate messages dropped "
+                            f"(non-finite or |z| > {self._topic_input.max_rate:g} rad/s)")
+            self._dropped_reported = dropped
+        for err in (self._rebuild_error, self._step_error):
+            if err:
+                levels.append("ERROR")
+                messages.append(err)
+        level = worst_level(*levels)
+        message = "; ".join(messages) if messages else health.message
+        last_in = self._topic_input.last_input_time
+        values = resonator_values(sample, params, core.model) + [
+            ("rate input source", params["rate_input.source"]),
+            ("rate input", self._sub.topic_name if self._sub is not None
+             else params["rate_input.profile"]),
+            ("rate input type", params["rate_input.type"]),
+            ("input messages received", self._topic_input.received),
+            ("dropped input count", dropped),
+            ("input timeout", bool(timed_out)),
+            ("last input age [s]", float(t - last_in) if last_in is not None else "never"),
+            ("imu published", self._published),
+            ("publish rate [Hz]", float(params["publish_rate"])),
+            ("clamped time jumps", self._steps.clamped_count),
+            ("clamped time [s]", float(self._steps.clamped_total)),
+            ("parameter changes applied", self._changes_applied),
+            ("model rebuilds", self._rebuilds),
+            ("last rebuild time [s]", float(self._last_rebuild_s)),
+            ("rebuild in progress", self._rebuild is not None),
+            ("recording", str(self._recorder.path) if self._recorder is not None else "off"),
+        ]
+        return level, message, values
+
+    def _on_diagnostics(self) -> None:
+        level, message, values = self.diagnostic_status()
+        now_ns = self.get_clock().now().nanoseconds
+        msg = diagnostics_message(now_ns, level, message, values)
+        self._pubs["diagnostics"].publish(msg)
+        rec = self._recorder
+        if rec is not None:
+            rec.write("diagnostics", msg, now_ns)
+            rec.flush()
+
+    # -- recording ---------------------------------------------------------------------------
+    def _open_recording(self, params) -> NodeRecorder:
+        names = {key: pub.topic_name for key, pub in self._pubs.items()}
+        rec = NodeRecorder.open(str(params["recording.path"]), params, names, self._fqn,
+                                self.get_clock().now().nanoseconds,
+                                {"use_sim_time": str(self.get_parameter("use_sim_time").value)})
+        if self._sub is not None:
+            rec.set_input(self._sub.topic_name, self._input_type.spec)
+        self.get_logger().info(f"recording to {rec.path}")
+        return rec
+
+    def _close_recording(self) -> None:
+        rec, self._recorder = self._recorder, None
+        if rec is not None:
+            rec.close()
+            self.get_logger().info(f"bag {rec.path} closed: {rec.counts.get('imu', 0)} imu "
+                                   f"messages")
+
+    def close(self) -> None:
+        """Stop the worker, close the bag (every published message is in it). Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        rec = self._recorder
+        self._close_recording()
+        self.get_logger().info(
+            f"mrig_gyro: published {self._published} imu messages"
+            + (f"; bag {rec.path} holds {rec.counts.get('imu', 0)}" if rec is not None else ""))

@@ -1,0 +1,309 @@
+"""Messages of the ``mrig_gyro`` node, built by pure functions (no ``rclpy.init``, no node).
+
+The node and the offline batch/bag writer build every published message here, from a
+:class:`~mrig_sim.sensor.core.Sample`, the parameter set and a stamp in integer nanoseconds,
+so that a bag written offline is bit-compatible with one recorded from the running node.
+:data:`TOPICS` lists every topic: name (relative to the node namespace unless it starts with
+``/``), ROS type, message class and QoS (as an rclpy profile and as the offered profile a bag
+stores).
+
+Topics (names relative to the node namespace unless absolute; copy into the README)
+=====================================================================================
+
+| topic | type | QoS | content |
+|---|---|---|---|
+| `imu` | `sensor_msgs/msg/Imu` | reliable, keep_last 10 | REP 145 gyro output at `publish_rate` (below) |
+| `resonator/orbit` | `geometry_msgs/msg/Vector3Stamped` | reliable, 10 | x = r major semi-axis, y = q quadrature (minor semi-axis), z = E = (r^2 + q^2)/2; r, q in fractions of the gap |
+| `resonator/pattern` | `geometry_msgs/msg/Vector3Stamped` | reliable, 10 | x = modal pattern angle theta [rad, unwrapped], y = physical antinode angle theta/n [rad], z = K = r q |
+| `resonator/rate` | `geometry_msgs/msg/Vector3Stamped` | reliable, 10 | x = true input rate [rad/s], y = noise-free rate output (instantaneous precession / eta) [rad/s], z = drift = y - x [rad/s] |
+| `resonator/amplitudes` | `geometry_msgs/msg/QuaternionStamped` | reliable, 10 | x, y, z, w = slow amplitudes a, m, b, n (C = a cos + m sin, S = b cos + n sin; gap fractions) |
+| `/diagnostics` | `diagnostic_msgs/msg/DiagnosticArray` | reliable, 10 | 1 Hz, one status `mrig_gyro: resonator` (OK / WARN / ERROR + key-values) |
+| `angular_rate` (in) | per `rate_input.type` | best effort, 5 | true body rate about +z [rad/s] |
+
+All state topics share the Imu's stamp and `frame_id`; they are published every step.
+
+Subscribed: ``angular_rate`` (type from ``rate_input.type``: ``geometry_msgs/msg/Vector3Stamped``
+vector.z, ``geometry_msgs/msg/TwistStamped`` twist.angular.z, ``sensor_msgs/msg/Imu``
+angular_velocity.z, ``nav_msgs/msg/Odometry`` twist.twist.angular.z; rad/s about +z).
+
+Imu (REP 145 / REP 103)
+-----------------------
+``header.stamp`` = node clock at the end of the integration step, ``header.frame_id`` =
+``frame_id``. ``orientation`` = yaw-only quaternion (0, 0, sin(psi/2), cos(psi/2)) of the
+rotation-angle estimate psi since power-on / ``~/reset`` (modal pattern angle change / eta);
+``angular_velocity.z`` = the rate output, the change of psi over the output interval divided
+by the interval (so sum(rate dt) reproduces psi exactly), x = y = 0. Covariances (row major):
+``angular_velocity_covariance`` = diag(u, u, s2) with u = ``imu.unmeasured_axis_variance`` and
+s2 = ``imu.angular_velocity_variance`` if > 0 else the model's rate variance (white-noise
+density^2 / dt + mean-square model drift); ``orientation_covariance`` = diag(u, u, the model's
+yaw variance, which grows with time since reset); ``linear_acceleration`` is not measured:
+``linear_acceleration_covariance[0] = -1``. A positive rotation about +z gives positive yaw
+and rate. No field is ever NaN or infinite (non-finite model values are replaced by 0, a
+non-finite variance by u).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import QuaternionStamped, TwistStamped, Vector3Stamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterEvent
+from sensor_msgs.msg import Imu
+
+#: name of the one DiagnosticStatus the node publishes
+DIAGNOSTIC_NAME = "mrig_gyro: resonator"
+DIAGNOSTIC_HARDWARE_ID = "mrig_sim virtual MEMS rate-integrating gyroscope"
+LEVELS = {"OK": DiagnosticStatus.OK, "WARN": DiagnosticStatus.WARN,
+          "ERROR": DiagnosticStatus.ERROR, "STALE": DiagnosticStatus.STALE}
+LEVEL_ORDER = ("OK", "WARN", "ERROR")
+
+
+@dataclass(frozen=True)
+class TopicSpec:
+    """One topic of the node: relative or absolute name, type, class and QoS."""
+
+    key: str                  # short key used by the node ("imu", "orbit", ...)
+    name: str                 # topic name (relative to the node namespace unless absolute)
+    type_name: str            # package/msg/Type
+    msg_class: type
+    depth: int = 10
+    reliability: str = "reliable"       # reliable | best_effort
+    durability: str = "volatile"
+
+    def rclpy_qos(self):
+        """The rclpy QoSProfile the node uses (import of rclpy.qos only; no init)."""
+        from rclpy.qos import (  # noqa: PLC0415
+            DurabilityPolicy,
+            HistoryPolicy,
+            QoSProfile,
+            ReliabilityPolicy,
+        )
+        return QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=self.depth,
+            reliability=(ReliabilityPolicy.RELIABLE if self.reliability == "reliable"
+                         else ReliabilityPolicy.BEST_EFFORT),
+            durability=(DurabilityPolicy.VOLATILE if self.durability == "volatile"
+                        else DurabilityPolicy.TRANSIENT_LOCAL))
+
+    def bag_qos(self):
+        """The offered QoS a bag stores for this topic (:class:`mrig_sim.recording.QosProfile`)."""
+        from mrig_sim.recording import QosProfile  # noqa: PLC0415
+        return QosProfile(depth=self.depth, reliability=self.reliability,
+                          durability=self.durability)
+
+
+#: every topic the node publishes (and records), in publication order
+TOPICS: dict[str, TopicSpec] = {t.key: t for t in (
+    TopicSpec("imu", "imu", "sensor_msgs/msg/Imu", Imu),
+    TopicSpec("orbit", "resonator/orbit", "geometry_msgs/msg/Vector3Stamped", Vector3Stamped),
+    TopicSpec("pattern", "resonator/pattern", "geometry_msgs/msg/Vector3Stamped",
+              Vector3Stamped),
+    TopicSpec("rate", "resonator/rate", "geometry_msgs/msg/Vector3Stamped", Vector3Stamped),
+    TopicSpec("amplitudes", "resonator/amplitudes", "geometry_msgs/msg/QuaternionStamped",
+              QuaternionStamped),
+    TopicSpec("diagnostics", "/diagnostics", "diagnostic_msgs/msg/DiagnosticArray",
+              DiagnosticArray),
+)}
+
+#: parameter changes in a bag (the node itself publishes them through rclpy)
+PARAMETER_EVENTS = TopicSpec("parameter_events", "/parameter_events",
+                             "rcl_interfaces/msg/ParameterEvent", ParameterEvent, depth=1000)
+
+
+@dataclass(frozen=True)
+class RateInputType:
+    """One accepted type of the ``angular_rate`` topic and how to read z from it."""
+
+    key: str
+    spec: TopicSpec
+
+    def rate_of(self, msg) -> float:
+        """The z rate [rad/s] of a message of this type."""
+        return float(_RATE_FIELDS[self.key](msg))
+
+
+_RATE_FIELDS = {
+    "vector3_stamped": lambda m: m.vector.z,
+    "twist_stamped": lambda m: m.twist.angular.z,
+    "imu": lambda m: m.angular_velocity.z,
+    "odometry": lambda m: m.twist.twist.angular.z,
+}
+
+#: ``rate_input.type`` -> input topic (best effort, depth 5: accepts any publisher QoS)
+RATE_INPUT_TYPES: dict[str, RateInputType] = {
+    key: RateInputType(key, TopicSpec("angular_rate", "angular_rate", type_name, cls, depth=5,
+                                      reliability="best_effort"))
+    for key, type_name, cls in (
+        ("vector3_stamped", "geometry_msgs/msg/Vector3Stamped", Vector3Stamped),
+        ("twist_stamped", "geometry_msgs/msg/TwistStamped", TwistStamped),
+        ("imu", "sensor_msgs/msg/Imu", Imu),
+        ("odometry", "nav_msgs/msg/Odometry", Odometry),
+    )
+}
+
+
+# -- helpers ---------------------------------------------------------------------------------
+def stamp(t_ns: int) -> Time:
+    """builtin_interfaces/Time of integer nanoseconds (>= 0)."""
+    t_ns = max(0, int(t_ns))
+    return Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
+
+
+def finite(value: float, fallback: float = 0.0) -> float:
+    """``value`` as a float if finite, else ``fallback``."""
+    value = float(value)
+    return value if math.isfinite(value) else fallback
+
+
+def _variance(value: float, fallback: float) -> float:
+    value = float(value)
+    return value if (math.isfinite(value) and value > 0.0) else fallback
+
+
+def yaw_quaternion(yaw: float) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of a rotation by ``yaw`` [rad] about +z."""
+    half = 0.5 * finite(yaw)
+    return 0.0, 0.0, math.sin(half), math.cos(half)
+
+
+def _header(msg, t_ns: int, frame_id: str):
+    msg.header.stamp = stamp(t_ns)
+    msg.header.frame_id = frame_id
+    return msg
+
+
+def _vector3(t_ns: int, frame_id: str, x: float, y: float, z: float) -> Vector3Stamped:
+    msg = _header(Vector3Stamped(), t_ns, frame_id)
+    msg.vector.x, msg.vector.y, msg.vector.z = finite(x), finite(y), finite(z)
+    return msg
+
+
+# -- published messages ----------------------------------------------------------------------
+def imu_message(sample, params: Mapping[str, object], t_ns: int) -> Imu:
+    """The REP 145 Imu of ``sample`` (see the module docstring for every field)."""
+    reading = sample.reading
+    unmeasured = float(params["imu.unmeasured_axis_variance"])
+    override = float(params["imu.angular_velocity_variance"])
+    rate_var = override if override > 0.0 else _variance(sample.rate_variance, unmeasured)
+    angle_var = _variance(sample.angle_variance, unmeasured)
+    msg = _header(Imu(), t_ns, str(params["frame_id"]))
+    q = yaw_quaternion(reading.estimated_angle)
+    msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w = q
+    msg.orientation_covariance = [unmeasured, 0.0, 0.0, 0.0, unmeasured, 0.0, 0.0, 0.0, angle_var]
+    msg.angular_velocity.z = finite(reading.estimated_rate)
+    msg.angular_velocity_covariance = [unmeasured, 0.0, 0.0, 0.0, unmeasured, 0.0, 0.0, 0.0,
+                                       rate_var]
+    msg.linear_acceleration_covariance[0] = -1.0
+    return msg
+
+
+def orbit_message(sample, frame_id: str, t_ns: int) -> Vector3Stamped:
+    """``resonator/orbit``: (r, q, E)."""
+    r = sample.reading
+    return _vector3(t_ns, frame_id, r.major, r.quadrature, r.energy)
+
+
+def pattern_message(sample, frame_id: str, t_ns: int) -> Vector3Stamped:
+    """``resonator/pattern``: (theta, theta / n, K = r q)."""
+    r = sample.reading
+    return _vector3(t_ns, frame_id, r.modal_angle, r.physical_angle, r.momentum)
+
+
+def rate_message(sample, frame_id: str, t_ns: int) -> Vector3Stamped:
+    """``resonator/rate``: (true rate, noise-free rate output, drift)."""
+    return _vector3(t_ns, frame_id, sample.true_rate, sample.ideal_rate, sample.drift)
+
+
+def amplitudes_message(state: Iterable[float], frame_id: str, t_ns: int) -> QuaternionStamped:
+    """``resonator/amplitudes``: slow amplitudes (a, m, b, n) as (x, y, z, w)."""
+    a, m, b, n = (finite(v) for v in state)
+    msg = _header(QuaternionStamped(), t_ns, frame_id)
+    msg.quaternion.x, msg.quaternion.y, msg.quaternion.z, msg.quaternion.w = a, m, b, n
+    return msg
+
+
+def sample_messages(sample, state: Iterable[float], params: Mapping[str, object],
+                    t_ns: int) -> dict[str, object]:
+    """Every per-step message, keyed like :data:`TOPICS` (all but ``diagnostics``)."""
+    frame_id = str(params["frame_id"])
+    return {
+        "imu": imu_message(sample, params, t_ns),
+        "orbit": orbit_message(sample, frame_id, t_ns),
+        "pattern": pattern_message(sample, frame_id, t_ns),
+        "rate": rate_message(sample, frame_id, t_ns),
+        "amplitudes": amplitudes_message(state, frame_id, t_ns),
+    }
+
+
+def worst_level(*levels: str) -> str:
+    """The most severe of OK / WARN / ERROR."""
+    return max(levels, key=LEVEL_ORDER.index) if levels else "OK"
+
+
+def format_value(value: object) -> str:
+    """KeyValue text: floats with 9 significant digits, bools as true/false."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return f"{value:.9g}"
+    return str(value)
+
+
+def resonator_values(sample, params: Mapping[str, object], model) -> list[tuple[str, object]]:
+    """Key-values of the resonator state and its configuration (for DiagnosticStatus)."""
+    r = sample.reading
+    coeffs = model.coefficients
+    f0 = coeffs.omega / (2.0 * math.pi)
+    return [
+        ("status", sample.status),
+        ("amplitude r [gap]", finite(r.major)),
+        ("quadrature q [gap]", finite(r.quadrature)),
+        ("energy E", finite(r.energy)),
+        ("contact amplitude [gap]", finite(r.contact_amplitude)),
+        ("estimated angle [rad]", finite(r.estimated_angle)),
+        ("modal angle [rad]", finite(r.modal_angle)),
+        ("true rate [rad/s]", finite(sample.true_rate)),
+        ("drift [rad/s]", finite(sample.drift)),
+        ("dc voltage W [V]", float(params["excitation.dc_voltage"])),
+        ("ac voltage dW [V]", float(params["excitation.ac_voltage"])),
+        ("detuning sigma1", float(coeffs.detuning)),
+        ("detuning mode", str(params["excitation.detuning_mode"])),
+        ("natural frequency [Hz]", float(f0)),
+        ("pump frequency [Hz]", float((2.0 + coeffs.detuning) * f0)),
+        ("eta", float(coeffs.eta)),
+        ("rest growth rate [1/s]", finite(model.rest_growth_rate)),
+        ("quality factor", float(params["resonator.quality_factor"])),
+        ("outer radius [m]", float(params["geometry.outer_radius"])),
+        ("inner radius [m]", float(params["geometry.inner_radius"])),
+    ]
+
+
+def diagnostics_message(t_ns: int, level: str, message: str,
+                        values: Iterable[tuple[str, object]],
+                        name: str = DIAGNOSTIC_NAME,
+                        hardware_id: str = DIAGNOSTIC_HARDWARE_ID) -> DiagnosticArray:
+    """A DiagnosticArray with one status (``level`` one of OK / WARN / ERROR)."""
+    status = DiagnosticStatus(level=LEVELS[level], name=name, message=message,
+                              hardware_id=hardware_id,
+                              values=[KeyValue(key=k, value=format_value(v)) for k, v in values])
+    msg = DiagnosticArray(status=[status])
+    msg.header.stamp = stamp(t_ns)
+    return msg
+
+
+def parameter_event_message(node_name: str, t_ns: int,
+                            changed: Mapping[str, object] | None = None,
+                            new: Mapping[str, object] | None = None) -> ParameterEvent:
+    """rcl_interfaces/ParameterEvent for ``node_name`` (fully qualified, e.g. ``/mrig_gyro``)."""
+    from rclpy.parameter import Parameter  # noqa: PLC0415  (pure conversion, no init)
+
+    def msgs(values):
+        return [Parameter(k, value=v).to_parameter_msg() for k, v in (values or {}).items()]
+
+    return ParameterEvent(stamp=stamp(t_ns), node=node_name, new_parameters=msgs(new),
+                          changed_parameters=msgs(changed))
