@@ -155,10 +155,6 @@ def test_fractional_float_for_int_rejected(value):
     rejected(lambda: ResonatorConfig(mode_number=value), "resonator.mode_number", "[2, 20]")
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "mrig_sim/params/values.py validate_value accepts an integral float (3.0) for an int "
-    "parameter; ROS declares resonator.mode_number as INTEGER and rejects a double "
-    "(parameters.py promises the same rejections as set_parameters)"))
 def test_integral_float_for_int_rejected():
     rejected(lambda: ResonatorConfig(mode_number=3.0), "resonator.mode_number")
 
@@ -274,10 +270,6 @@ def test_load_yaml_errors(tmp_path):
         """, "other.yaml")), "mrig_gyro", "ros__parameters")
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "mrig_sim/params/values.py load_yaml: PyYAML (YAML 1.1) reads an unquoted 3e-7 as the "
-    "string '3e-7', which is then rejected; ROS's rcl YAML parser (get_value: strtod) reads "
-    "it as a double, and --set already converts it (_number_or_text)"))
 def test_load_yaml_exponent_without_dot(tmp_path):
     path = write(tmp_path, """
         mrig_gyro:

@@ -16,7 +16,7 @@ import pytest
 from independent.ritz_disk import ideal_lambda, omega_from_lam
 
 from mrig_sim.resonator.eigen import solve_modes
-from mrig_sim.resonator.errors import EigenSolveError
+from mrig_sim.params import ParameterError
 from mrig_sim.resonator.parameters import Geometry, Material
 from mrig_sim.resonator.reduction import reduce_structure
 
@@ -153,20 +153,18 @@ def test_eta_matches_ritz(n, beta):
     assert eta == pytest.approx(ritz_eta(beta, n), rel=1e-8)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "mrig_sim/resonator/eigen.py _seed: for very thin rings the 24-point Chebyshev "
-    "collocation loses the flexural eigenvalue (~(t/R)^2) to roundoff (it comes out negative "
-    "and is filtered), so the extensional branch (lam ~ (1-nu^2)(1+n^2)) is seeded and "
-    "returned without error: f about 1000x too high"))
 @pytest.mark.parametrize("n,beta", [(3, 0.999), (2, 0.996)])
-def test_very_thin_ring_is_solved_or_refused(n, beta):
-    """solve_modes must return the lowest (flexural) branch or raise EigenSolveError."""
-    lam_ritz = ritz(beta, n, 8)[0]      # Ritz: degrees 4..20 agree to 1e-9 here
-    try:
-        mode = bvp(beta, n)
-    except EigenSolveError:
-        return
-    assert mode.eigenvalue == pytest.approx(lam_ritz, rel=1e-6)
+def test_very_thin_ring_is_refused(n, beta):
+    """Beyond b/a = 0.99 the 24-point Chebyshev seed loses the flexural eigenvalue (~(t/R)^2)
+    to round-off and would seed the extensional branch: such rings are refused up front."""
+    with pytest.raises(ParameterError, match=r"geometry.inner_radius.*0\.99"):
+        bvp(beta, n)
+
+
+@pytest.mark.parametrize("n", [2, 3, 4, 6, 12, 20])
+def test_lowest_branch_up_to_the_ratio_limit(n):
+    lam_ritz = ritz(0.99, n, 8)[0]
+    assert bvp(0.99, n).eigenvalue == pytest.approx(lam_ritz, rel=1e-6)
 
 
 # ------------------------------------------------------------------------ thin-ring limit

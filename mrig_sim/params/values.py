@@ -17,6 +17,9 @@ from .errors import ParameterError
 from .schema import SPECS, SPECS_BY_NAME, ParameterSpec
 
 NODE_NAME = "mrig_gyro"
+#: largest inner/outer radius ratio accepted (beyond it the Chebyshev seed of the eigen-solver
+#: loses the flexural branch to round-off; see docs/model.md section 2)
+MAX_RADIUS_RATIO = 0.99
 
 
 def validate_value(spec: ParameterSpec, value: object) -> object:
@@ -40,14 +43,13 @@ def validate_value(spec: ParameterSpec, value: object) -> object:
         return value
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ParameterError(
-            f"{name}: expected a {spec.kind} in {spec.range_text()}, got "
+            f"{name}: expected {'an integer' if spec.kind == 'int' else 'a float'} in "
+            f"{spec.range_text()}, got "
             f"{type(value).__name__} {value!r}")
     if spec.kind == "int":
-        if isinstance(value, float):
-            if not value.is_integer():
-                raise ParameterError(f"{name}: expected an integer in {spec.range_text()}, "
-                                     f"got {value!r}")
-            value = int(value)
+        if isinstance(value, float):    # ROS rejects a double for an INTEGER parameter too
+            raise ParameterError(f"{name}: expected an integer in {spec.range_text()}, "
+                                 f"got the float {value!r}")
     else:
         value = float(value)
         if not math.isfinite(value):
@@ -68,6 +70,11 @@ def _check_consistency(values: Mapping[str, object]) -> None:
         raise ParameterError(
             f"geometry.inner_radius: {b!r} m must be smaller than geometry.outer_radius "
             f"({a!r} m)")
+    if a is not None and b is not None and b / a > MAX_RADIUS_RATIO:
+        raise ParameterError(
+            f"geometry.inner_radius: b/a = {b / a:.6g} is above {MAX_RADIUS_RATIO} (a thin "
+            f"ring); the disk eigen-solver's lowest-branch selection is validated up to "
+            f"b/a = {MAX_RADIUS_RATIO}: allowed (0, {MAX_RADIUS_RATIO * a:g}) m")
     d = values.get("geometry.gap")
     if a is not None and d is not None and not d < 0.1 * a:
         raise ParameterError(
@@ -206,6 +213,11 @@ def build_parameters(config: str | Path | None = None, assignments: Iterable[str
     if config is not None:
         values.update(load_yaml(config, node_name))
         values.pop("use_sim_time", None)
+        for name, value in values.items():
+            # PyYAML (YAML 1.1) reads 3e-7 as a string; ROS's rcl parser reads a double
+            spec = specs.get(name)
+            if isinstance(value, str) and spec is not None and spec.kind in ("float", "int"):
+                values[name] = _number_or_text(value)
     for text in assignments:
         name, value = parse_assignment(text)
         values[name] = value

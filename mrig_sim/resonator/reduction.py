@@ -292,7 +292,7 @@ class ModalCoefficients:
         return tuple(float(self.omega * math.sqrt(v)) for v in lam)
 
     def principal_axis(self) -> float:
-        """Physical angle on the disk [rad, in (-pi/(2n), pi/(2n)]] of the lower mode's antinode.
+        """Physical angle on the disk [rad, in [-pi/(2n), pi/(2n))] of the lower mode's antinode.
 
         0 for a degenerate pair (no defects), where every axis is principal.
         """
