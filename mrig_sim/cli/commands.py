@@ -50,11 +50,28 @@ def cmd_params(args: argparse.Namespace) -> int:
     if args.json:
         _print_json(rows)
         return 0
+    if args.markdown:
+        print(markdown_parameter_table())
+        return 0
     width = max(len(r["name"]) for r in rows)
     for r in rows:
         print(f"{r['name']:<{width}}  {r['default']!s:<14} {r['unit']:<7} {r['range']:<26} "
               f"{r['description']}")
     return 0
+
+
+def markdown_parameter_table() -> str:
+    """Every parameter as a Markdown table (the README's table is this output)."""
+    lines = ["| name | default | unit | range | live | description |",
+             "|---|---|---|---|---|---|"]
+    live = {"structure": "re-solve", "tuning": "next step", "run": "next step / reset",
+            "node": "yes"}
+    for s in ALL_SPECS:
+        default = f"`{s.default!r}`" if s.kind == "str" else f"`{s.default}`"
+        unit = s.unit if s.unit not in ("", "1") else "-"
+        lines.append(f"| `{s.name}` | {default} | {unit} | {s.range_text()} | "
+                     f"{live[s.group]} | {s.description} |")
+    return "\n".join(lines)
 
 
 def modes_summary(params: ParameterSet) -> dict:
@@ -210,3 +227,4 @@ def add_more(sub: argparse._SubParsersAction, add_parameter_options) -> None:
 
 
 _EXTRA: list = []
+from . import figures_command  # noqa: E402, F401  (registers `mrig-sim figures`)

@@ -45,6 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
                        description="List every parameter (YAML / ROS / --set name), with its "
                                    "SI unit, default and allowed range.")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.add_argument("--markdown", action="store_true", help="print a Markdown table (README)")
     p.set_defaults(func=commands.cmd_params)
 
     p = sub.add_parser("modes", help="eigenfrequency and mode-shape summary",
