@@ -128,3 +128,47 @@ def test_status_decayed_below_threshold_and_contact_above():
     for arr in (high.state, high.estimated_angle, high.estimated_rate, high.energy):
         assert np.all(np.isfinite(arr))
     assert math.isfinite(high.summary["measured_precession_rate_rad_s"])
+
+
+def steady_standing_wave(model):
+    st = SlowFlowStepper(model.flow, model.initial_state())
+    for _ in range(500):
+        st.step(1e-3, 0.0)
+    return st.state
+
+
+def test_phase_reduction_explains_the_defect_drift():
+    """theta' = eta Omega + F(theta), F from projecting the defect's vector field on the
+    neutral direction of the ideal pumped limit cycle (analytic.phase_reduction).  F comes
+    out as a pure sin 2(theta - theta_d) (Adler equation) with an amplitude proportional to the
+    defect, and its mean rate -sign(eta Omega) sqrt((eta Omega)^2 - F0^2) matches the simulated
+    one away from the lock-in bifurcation (first-order reduction: error O(F/relaxation rate))."""
+    from mrig_sim.dynamics.analytic import phase_reduction
+
+    params = ParameterSet()
+    ideal = GyroModel.from_parameters(params)
+    steady = steady_standing_wave(ideal)
+    amps = []
+    for d in (3e-7, 6e-7):
+        model = GyroModel.from_parameters(params.updated({"defects.density_amplitude": d}),
+                                          basis=ideal.basis)
+        red = phase_reduction(ideal.flow, model.flow, steady)
+        spectrum = np.abs(np.fft.rfft(red.drift)) / len(red.drift)
+        assert spectrum[1] > 1e3 * max(spectrum[0], np.max(spectrum[2:]))   # pure sin 2 theta
+        amps.append(2 * spectrum[1])
+        if d == 3e-7:
+            f0 = amps[0]
+            assert red.lock_in_rate == pytest.approx(f0 / abs(ideal.coefficients.eta), rel=1e-3)
+            for rate in (10.0, 20.0, 40.0):
+                predicted = red.mean_rate(rate)
+                eta_rate = ideal.coefficients.eta * rate
+                adler = math.copysign(math.sqrt(eta_rate ** 2 - f0 ** 2), eta_rate)
+                assert predicted == pytest.approx(adler, rel=1e-3)
+                measured, _ = mean_rate(params.updated({"defects.density_amplitude": d}), rate,
+                                        8.0, 2.0)
+                assert measured == pytest.approx(predicted, rel=2e-3), rate
+            assert red.mean_rate(0.9 * red.lock_in_rate) == 0.0
+            locked, _ = mean_rate(params.updated({"defects.density_amplitude": d}),
+                                  0.8 * red.lock_in_rate, 6.0, 2.0)
+            assert abs(locked) < 1e-3
+    assert amps[1] / amps[0] == pytest.approx(2.0, rel=1e-3)      # linear in the defect

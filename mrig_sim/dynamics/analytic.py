@@ -165,3 +165,65 @@ def frequency_response(coeffs: ModalCoefficients, detunings: np.ndarray,
 
 
 
+
+
+def rotate_state(x: np.ndarray, theta: float) -> np.ndarray:
+    """Turn the pattern of x = (a, m, b, n) by the modal angle ``theta`` (C, S rotated)."""
+    a, m, b, n = (float(v) for v in x)
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([a * c - b * s, m * c - n * s, a * s + b * c, m * s + n * c])
+
+
+def _rotation_generator(x: np.ndarray) -> np.ndarray:
+    a, m, b, n = (float(v) for v in x)
+    return np.array([-b, -n, a, m])
+
+
+@dataclass(frozen=True)
+class PhaseReduction:
+    """d theta/dt = eta Omega + F(theta) on the pumped limit-cycle family (see below)."""
+
+    angles: np.ndarray        # modal pattern angles theta over one period pi [rad]
+    drift: np.ndarray         # F(theta) [rad/s]
+    eta: float
+
+    @property
+    def lock_in_rate(self) -> float:
+        """Smallest |Omega| [rad/s] at which the pattern no longer locks: max|F| / |eta|
+        (for the F of one sign convention; exact for a sinusoidal F)."""
+        return float(max(np.max(self.drift), -np.min(self.drift)) / abs(self.eta))
+
+    def mean_rate(self, rate: float) -> float:
+        """Mean modal precession rate [rad/s] at base rate ``rate``: pi / int dtheta/theta',
+        0 when eta Omega + F(theta) vanishes somewhere (locked)."""
+        speed = self.eta * rate + self.drift
+        if np.any(speed <= 0.0) and np.any(speed >= 0.0):
+            return 0.0
+        # periodic trapezoid on the uniform grid over one period pi
+        return float(math.pi / (np.mean(1.0 / speed) * math.pi))
+
+
+def phase_reduction(ideal: SlowFlow, perturbed: SlowFlow, steady: np.ndarray,
+                    samples: int = 64) -> PhaseReduction:
+    """First-order phase reduction of a defect on the pumped standing-wave family.
+
+    The ideal disk's pumped steady states form a circle x*(theta) = R(theta) x*(0) (rotation
+    invariance, docs/model.md section 7) with the neutral direction v = dx*/dtheta.  With the
+    left null vector w of the ideal Jacobian (w.J = 0, w.v = 1), a small perturbation
+    delta f = perturbed - ideal moves the pattern at ``F(theta) = w . delta f(x*(theta))``;
+    the Coriolis term contributes eta Omega in the same way.  Valid while |F| is small compared
+    with the transverse relaxation rates of the limit cycle (hundreds of 1/s here).
+    ``steady`` is any pumped standing-wave steady state of ``ideal`` at Omega = 0.
+    """
+    angles = np.linspace(0.0, math.pi, samples, endpoint=False)
+    jac0 = ideal.jacobian(steady, 0.0)
+    vals, left = np.linalg.eig(jac0.T)
+    w0 = left[:, int(np.argmin(np.abs(vals)))].real
+    v0 = _rotation_generator(steady)
+    w0 = w0 / float(w0 @ v0)
+    drift = []
+    for theta in angles:
+        x = rotate_state(steady, theta)
+        w = rotate_state(w0, theta)           # the ideal flow is equivariant: w turns with x
+        drift.append(float(w @ (perturbed.rhs(x, 0.0) - ideal.rhs(x, 0.0))))
+    return PhaseReduction(angles, np.array(drift), ideal.eta)
