@@ -62,24 +62,28 @@ def validate_value(spec: ParameterSpec, value: object) -> object:
     return value
 
 
-def _check_consistency(values: Mapping[str, object]) -> None:
-    """Cross-parameter rules that no single range can express."""
-    a = values.get("geometry.outer_radius")
-    b = values.get("geometry.inner_radius")
-    if a is not None and b is not None and not b < a:
+def check_geometry(outer_radius: float, inner_radius: float, gap: float) -> None:
+    """Cross-parameter rules of the geometry that no single range can express."""
+    a, b, d = outer_radius, inner_radius, gap
+    if not b < a:
         raise ParameterError(
             f"geometry.inner_radius: {b!r} m must be smaller than geometry.outer_radius "
             f"({a!r} m)")
-    if a is not None and b is not None and b / a > MAX_RADIUS_RATIO:
+    if b / a > MAX_RADIUS_RATIO:
         raise ParameterError(
             f"geometry.inner_radius: b/a = {b / a:.6g} is above {MAX_RADIUS_RATIO} (a thin "
             f"ring); the disk eigen-solver's lowest-branch selection is validated up to "
             f"b/a = {MAX_RADIUS_RATIO}: allowed (0, {MAX_RADIUS_RATIO * a:g}) m")
-    d = values.get("geometry.gap")
-    if a is not None and d is not None and not d < 0.1 * a:
+    if not d < 0.1 * a:
         raise ParameterError(
             f"geometry.gap: {d!r} m must be much smaller than the outer radius ({a!r} m); "
             f"allowed (0, {0.1 * a:g}) m")
+
+
+def _check_consistency(values: Mapping[str, object]) -> None:
+    names = ("geometry.outer_radius", "geometry.inner_radius", "geometry.gap")
+    if all(n in values for n in names):
+        check_geometry(*(float(values[n]) for n in names))
 
 
 class ParameterSet(Mapping[str, object]):

@@ -10,8 +10,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 
-from mrig_sim.params import SPECS_BY_NAME, ParameterError, ParameterSet, validate_value
-from mrig_sim.params.values import MAX_RADIUS_RATIO
+from mrig_sim.params import SPECS_BY_NAME, ParameterSet, validate_value
+from mrig_sim.params.values import check_geometry
 
 
 def _validate(obj: object, prefix: str) -> None:
@@ -31,19 +31,7 @@ class Geometry:
 
     def __post_init__(self) -> None:
         _validate(self, "geometry")
-        if not self.inner_radius < self.outer_radius:
-            raise ParameterError(
-                f"geometry.inner_radius: {self.inner_radius!r} m must be smaller than "
-                f"geometry.outer_radius ({self.outer_radius!r} m)")
-        ratio = self.inner_radius / self.outer_radius
-        if ratio > MAX_RADIUS_RATIO:
-            raise ParameterError(
-                f"geometry.inner_radius: b/a = {ratio:.6g} is above {MAX_RADIUS_RATIO} (a thin "
-                f"ring); the eigen-solver is validated up to b/a = {MAX_RADIUS_RATIO}: allowed "
-                f"(0, {MAX_RADIUS_RATIO * self.outer_radius:g}) m")
-        if not self.gap < 0.1 * self.outer_radius:
-            raise ParameterError(f"geometry.gap: {self.gap!r} m must be much smaller than the "
-                                 f"outer radius; allowed (0, {0.1 * self.outer_radius:g}) m")
+        check_geometry(self.outer_radius, self.inner_radius, self.gap)
 
 
 @dataclass(frozen=True)
