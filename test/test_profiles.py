@@ -42,3 +42,14 @@ def test_bad_csv(tmp_path):
     path.write_text("0,1\n1,nan\n")
     with pytest.raises(ProfileError, match="non-finite"):
         parse_profile(f"file:{path}")
+
+
+@pytest.mark.parametrize("spec", ["constant:0.7", "steps:0@0,1.5@1,-2@2.5", "sine:2,0.5,1",
+                                  "ramp:0,4,2"])
+def test_angle_is_the_integral_of_the_rate(spec):
+    from scipy.integrate import quad
+
+    prof = parse_profile(spec)
+    for t in (0.3, 1.0, 2.7, 4.0):
+        ref = quad(prof.rate, 0.0, t, points=[1.0, 2.0, 2.5], limit=200)[0]
+        assert prof.angle(t) == pytest.approx(ref, rel=1e-9, abs=1e-12)

@@ -76,6 +76,24 @@ class RateProfile:
             return []
         return [float(t) for t in self.times if t_start < t < t_end]
 
+    def angle(self, t: float) -> float:
+        """True rotation angle int_0^t Omega dt' [rad] (exact for every kind)."""
+        if self.kind == "sine":
+            w = 2.0 * math.pi * self.frequency
+            osc = self.amplitude * (1.0 - math.cos(w * t)) / w if w > 0 else 0.0
+            return self.offset * t + osc
+        if self.kind == "constant":
+            return float(self.values[0]) * t
+        # piecewise constant (steps) or piecewise linear (ramp, file), held outside the knots
+        knots = [0.0] + [float(k) for k in self.times if 0.0 < k < t] + [t]
+        total = 0.0
+        for lo, hi in zip(knots[:-1], knots[1:], strict=True):
+            if self.kind == "steps":
+                total += self.rate(lo) * (hi - lo)
+            else:
+                total += 0.5 * (self.rate(lo) + self.rate(hi)) * (hi - lo)
+        return total
+
     def constant_segments(self, duration: float) -> list[tuple[float, float, float]]:
         """(t_start, t_end, rate) of the intervals of constant rate within [0, duration]."""
         if self.kind == "constant":

@@ -92,7 +92,7 @@ def simulate(params: Mapping[str, object], profile: RateProfile, duration: float
     advance = (_averaged_advancer if model == "averaged" else _full_advancer)(gyro, x0)
     piecewise_constant = profile.kind in ("steps", "constant")
     states, angles, rates = [tuple(x0)], [0.0], [profile.rate(0.0)]
-    angle, status = 0.0, "ok"
+    status = "ok"
     for k in range(1, n_out + 1):
         t0, t1 = float(times[k - 1]), float(times[k])
         edges = [t0] + profile.breakpoints(t0, t1) + [t1]
@@ -100,11 +100,10 @@ def simulate(params: Mapping[str, object], profile: RateProfile, duration: float
             r_lo = profile.rate(lo)                         # right limit at a step
             r_hi = r_lo if piecewise_constant else profile.rate(hi)
             status = advance(lo, hi, r_lo, r_hi)
-            angle += 0.5 * (r_lo + r_hi) * (hi - lo)
             if status != "ok":
                 break
         states.append(advance.state())
-        angles.append(angle)
+        angles.append(profile.angle(t1))
         rates.append(profile.rate(t1))
         if progress is not None:
             progress(t1)
