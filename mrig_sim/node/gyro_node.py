@@ -11,9 +11,10 @@ clock publishes ``/diagnostics`` (also while sim time is paused) and flushes the
 Parameters are declared from the schema (:mod:`mrig_sim.node.parameters`); the on-set callback
 validates a whole request against the latest accepted set (atomic: one bad value rejects the
 request, nothing changes) and returns the :class:`~mrig_sim.params.ParameterError` message
-(which names the parameter and its range) as the reason. Out-of-range and NaN values are already
-refused by rclpy against the descriptor ranges (reason ``Parameter X out of range ...``), wrong
-types by rclpy (``Wrong parameter type ...``), unknown names by rclpy (undeclared).
+(which names the parameter and its range) as the reason. Out-of-range, NaN and wrong-typed values
+are caught before rclpy's own descriptor checks by a pre-set callback with the same validation
+(so every reason names the parameter and its range); integers given for float parameters are
+converted; unknown names are refused by rclpy itself (undeclared parameter).
 
 Service ``~/reset`` (std_srvs/Trigger): re-initialise the standing wave and zero the angle.
 """
@@ -29,7 +30,13 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
-from mrig_sim.params import ALL_SPECS, SPECS_BY_NAME, ParameterError, ParameterSet
+from mrig_sim.params import (
+    ALL_SPECS,
+    SPECS_BY_NAME,
+    ParameterError,
+    ParameterSet,
+    validate_value,
+)
 from mrig_sim.params.values import NODE_NAME
 from mrig_sim.recording import RecordingError
 from mrig_sim.sensor.core import GyroCore
@@ -107,6 +114,8 @@ class GyroNode(Node):
         if params["recording.enabled"]:
             self._recorder = self._open_recording(params)   # RecordingError/OSError: fatal
 
+        self._pre_reject: str | None = None
+        self.add_pre_set_parameters_callback(self._pre_set_parameters)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._step_timer = self.create_timer(_period(params), self._on_step)
         self._diag_timer = self.create_timer(1.0, self._on_diagnostics,
@@ -200,8 +209,43 @@ class GyroNode(Node):
         self._published += 1
 
     # -- parameters --------------------------------------------------------------------------
+    def _pre_set_parameters(self, parameters: list[Parameter]) -> list[Parameter]:
+        """Per-value checks with the schema's messages, before rclpy's descriptor checks.
+
+        rclpy would refuse a wrong type with a reason that does not name the parameter and a
+        NaN / out-of-range value with its own wording; here every schema value is checked by
+        :func:`mrig_sim.params.validate_value` first. An invalid value is replaced by the
+        current one (so that rclpy's checks pass) and the reason is kept for the on-set
+        callback, which then rejects the whole request with it. Integers for float parameters
+        become doubles (``ros2 param set /mrig_gyro excitation.dc_voltage 12`` works).
+        Requests naming an undeclared parameter are left to rclpy (it refuses them).
+        """
+        self._pre_reject = None
+        if not all(self.has_parameter(p.name) for p in parameters):
+            return parameters
+        out = []
+        for p in parameters:
+            spec = SPECS_BY_NAME.get(p.name)
+            if spec is None:
+                out.append(p)
+                continue
+            try:
+                value = validate_value(spec, p.value)
+            except ParameterError as exc:
+                if self._pre_reject is None:
+                    self._pre_reject = str(exc)
+                out.append(Parameter(p.name, value=self.get_parameter(p.name).value))
+                continue
+            if spec.kind == "float" and p.type_ != Parameter.Type.DOUBLE:
+                p = Parameter(p.name, value=float(value))
+            out.append(p)
+        return out
+
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """Validate the whole request (atomic); side effects only when it is accepted."""
+        if self._pre_reject is not None:
+            reason, self._pre_reject = self._pre_reject, None
+            return SetParametersResult(successful=False, reason=reason)
         updates = schema_updates(parameters)
         if not updates:
             return SetParametersResult(successful=True)
