@@ -277,6 +277,13 @@ def _track(points: Sequence[analytic.BranchPoint], tol: float = 0.25) -> list[li
 
 # ----------------------------------------------------------------------- limit-cycle measurement
 
+#: lock-in test of :func:`measure_precession`: every LOCK_CHECK_S seconds, the pattern counts as
+#: standing still when both its instantaneous rate and its mean rate since the previous check
+#: are below LOCK_RATE_FRACTION |eta Omega|; two such checks in a row end the window early
+LOCK_CHECK_S = 1.0
+LOCK_RATE_FRACTION = 1e-4
+
+
 def _wrapped_angle(x: np.ndarray) -> float:
     a, m, b, n = x
     return 0.5 * math.atan2(2.0 * (a * b + m * n), a * a + m * m - b * b - n * n)
@@ -290,9 +297,10 @@ def measure_precession(model: GyroModel, rate: float, state: np.ndarray | None =
     Integrates the slow flow (:class:`SlowFlowStepper`, the node's integrator) from ``state``
     (default: the model's initial standing wave) for ``settle`` seconds, then measures until the
     unwrapped modal angle theta has advanced by ``half_turns`` x pi or ``max_window`` seconds
-    passed.  ``rate`` in the result is ``N pi / t_N`` with N the number of whole half-turns
-    completed and t_N the (interpolated) time they took: an integer number of periods of the
-    rate's non-uniformity, so its mean is exact.  With no whole half-turn the rate is the total
+    passed (or earlier once the pattern stands still, see :data:`LOCK_CHECK_S`).  ``rate`` is
+    ``N pi / t_N`` with N the number of whole half-turns completed and t_N the (interpolated)
+    time they took: an integer number of periods of the rate's non-uniformity, so its mean is
+    exact.  With no whole half-turn the rate is the total
     angle over the window (``half_turns`` 0), unless the pattern is ``locked`` (instantaneous
     rate below 1e-3 |eta Omega| and less than pi/2 of motion): then it is the final
     instantaneous rate (about 0).
@@ -324,6 +332,10 @@ def measure_precession(model: GyroModel, rate: float, state: np.ndarray | None =
     unwrap = PatternAngleUnwrapper(_wrapped_angle(x))
     theta0 = unwrap.value
     target = half_turns * math.pi
+    check = max(1, round(LOCK_CHECK_S / sample_dt))
+    still = 0
+    last_check = theta0
+    small = LOCK_RATE_FRACTION * max(abs(eta_rate), 1e-3)
     k = 0
     for k in range(1, n_max + 1):
         if stepper.step(sample_dt, rate) != "ok":
@@ -331,8 +343,16 @@ def measure_precession(model: GyroModel, rate: float, state: np.ndarray | None =
             return out
         x = stepper.state
         xs[k] = x
-        if abs(unwrap.update(_wrapped_angle(x)) - theta0) >= target:
+        theta = unwrap.update(_wrapped_angle(x))
+        if abs(theta - theta0) >= target:
             break
+        if k % check == 0:      # locked in: standing still at two consecutive checks
+            moved = abs(theta - last_check)
+            last_check = theta
+            quiet = moved < small * LOCK_CHECK_S and abs(stepper.precession_rate(rate)) < small
+            still = still + 1 if quiet else 0
+            if still >= 2:
+                break
     xs = xs[:k + 1]
     if float(xs[-1] @ xs[-1]) < 1e-12:
         out["status"] = "decayed"
@@ -903,10 +923,6 @@ def _adler_epsilon(points: list[dict]) -> tuple[float, float, int]:
     return float(np.mean(eps)), float(np.std(eps)), len(eps)
 
 
-def _adler(eta_rate: np.ndarray, eps: float) -> np.ndarray:
-    return np.sign(eta_rate) * np.sqrt(np.maximum(eta_rate ** 2 - eps ** 2, 0.0))
-
-
 def _point_notes(points: list[dict], key: str | None = None) -> list[dict]:
     keep = ("omega_rad_s", "rate", "eta_rate", "ratio", "eq47", "half_turns", "window_s",
             "locked", "status", "r_mean", "rq_mean", "q_abs_max")
@@ -928,6 +944,27 @@ def _window_text(points: list[dict]) -> str:
             f"(N = 0: no whole half-turn within {max(w):.0f} s)")
 
 
+def phase_reduction_for(params: ParameterSet, basis) -> analytic.PhaseReduction | None:
+    """Phase reduction (:func:`mrig_sim.dynamics.analytic.phase_reduction`) of the defects of
+    ``params`` on the pumped ideal-disk limit-cycle family at the same voltages and detuning
+    mode; ``None`` when the ideal disk has no stable steady state inside the gap there."""
+    ideal = GyroModel.from_parameters(params.updated({"defects.density_amplitude": 0.0,
+                                                      "defects.stiffness_amplitude": 0.0}),
+                                      basis=basis)
+    perturbed = GyroModel.from_parameters(params, basis=ideal.basis)
+    c = ideal.coefficients
+    stable = [p for p in analytic.frequency_response(c, [c.detuning]) if p.stable]
+    if not stable:
+        return None
+    p = max(stable, key=lambda b: b.amplitude)
+    steady = p.amplitude * np.array([math.cos(p.phase), math.sin(p.phase), 0.0, 0.0])
+    return analytic.phase_reduction(ideal.flow, perturbed.flow, steady)
+
+
+def _drift_amplitude(red: analytic.PhaseReduction | None) -> float:
+    return float(np.max(np.abs(red.drift))) if red is not None else math.nan
+
+
 def draw_21(ctx: Context, results: dict, path: Path) -> dict:
     plt = _pyplot()
     ideal, defect, lock = results["ideal"], results["defective"], results["lockin"]
@@ -946,9 +983,11 @@ def draw_21(ctx: Context, results: dict, path: Path) -> dict:
             label=f"measured, {_defect_label(ctx.defective)}")
     ax.plot(omega, [p["eq47"] for p in defect], "x", color="C3", ms=7,
             label="eq. 4.7 with cycle-mean r q, defective")
-    if math.isfinite(eps):
-        ax.plot(fine, _adler(c.eta * fine, eps), ":", color="C3",
-                label=f"Adler fit sqrt((eta Omega)^2 - eps^2), eps = {eps:.3f} rad/s")
+    red = phase_reduction_for(ctx.defective, ctx.basis)
+    if red is not None:
+        ax.plot(fine, [red.mean_rate(w) for w in fine], "--", color="C3", lw=1,
+                label=f"phase reduction dtheta/dt = eta Omega + F(theta), max|F| = "
+                      f"{_drift_amplitude(red):.3f} rad/s")
     if math.isfinite(lock["upper_rad_s"]):
         ax.axvspan(0.0, lock["upper_rad_s"], color="C3", alpha=0.08)
     ax.set_xlabel("base rate Omega [rad/s]")
@@ -972,7 +1011,9 @@ def draw_21(ctx: Context, results: dict, path: Path) -> dict:
                  f"; eta = {c.eta:.6f}", fontsize=10)
     _footer(fig, CONTINUATION_NOTE + "; defective: " + _window_text(defect)
             + f"; lock-in |Omega| in [{lock['lower_rad_s']:.3f}, {lock['upper_rad_s']:.3f}] "
-            f"rad/s (bisection, {lock['window_s']:.0f} s windows)")
+            f"rad/s (bisection, {lock['window_s']:.0f} s windows; phase reduction "
+            f"{red.lock_in_rate if red is not None else math.nan:.3f} rad/s; Adler fit "
+            f"eps = {eps:.3f} rad/s)")
     fig.tight_layout(rect=(0, 0.04, 1, 0.92))
     _save(fig, path)
     ideal_ratios = [p["ratio"] for p in ideal if p["status"] == "ok"]
@@ -987,6 +1028,10 @@ def draw_21(ctx: Context, results: dict, path: Path) -> dict:
         "lockin_omega_rad_s": [lock["lower_rad_s"], lock["upper_rad_s"]],
         "lockin_window_s": lock["window_s"],
         "split_hz": _split_hz(ctx.defective, ctx.basis),
+        "phase_reduction_drift_amplitude_rad_s": _drift_amplitude(red),
+        "phase_reduction_lockin_omega_rad_s": red.lock_in_rate if red is not None else None,
+        "phase_reduction_rates": [red.mean_rate(w) if red is not None else math.nan
+                                  for w in omega],
     }
 
 
@@ -1089,16 +1134,25 @@ def draw_22(ctx: Context, results: dict, path: Path) -> dict:
         for name, color, marker in (("ideal", "C0", "o"), ("defective", "C3", "s")):
             pts = results[(key, name)]
             label = "ideal disk" if name == "ideal" else _defect_label(ctx.defective)
-            ax.plot(grid, _rates(pts), marker + "-", color=color, ms=4,
-                    label=f"measured, {label}")
-            ax.plot(grid, [p["eq47"] for p in pts], "+" if name == "ideal" else "x",
-                    color=color, ms=8, label=f"eq. 4.7 with cycle-mean r q, {label}")
+            ax.plot(grid, _rates(pts), marker + ("-" if name == "ideal" else ""), color=color,
+                    ms=4 if name == "ideal" else 6, label=f"measured, {label}")
+            name_key = "excitation.ac_voltage" if key == "ac" else "excitation.dc_voltage"
+            if name == "ideal":
+                ax.plot(grid, [p["eq47"] for p in pts], "+", color=color, ms=8,
+                        label=f"eq. 4.7 with cycle-mean r q, {label}")
+            else:
+                reds = [phase_reduction_for(ctx.defective.updated({name_key: float(v)}),
+                                            ctx.basis) for v in grid]
+                pred = [r.mean_rate(PAPER_RATE) if r is not None else math.nan for r in reds]
+                ax.plot(grid, pred, "--", color="k", lw=1,
+                        label=f"phase reduction eta Omega + F(theta), mean, {label}")
+                notes[f"{key}_defective_phase_reduction_rate"] = pred
+                notes[f"{key}_defective_drift_amplitude_rad_s"] = [_drift_amplitude(r)
+                                                                   for r in reds]
             bad = [g for g, p in zip(grid, pts, strict=True) if p["status"] != "ok"]
             for g in bad:
                 ax.axvline(g, color=color, alpha=0.3, lw=4)
-            name_key = "excitation.ac_voltage" if key == "ac" else "excitation.dc_voltage"
             notes[f"{key}_{name}"] = _point_notes(pts, name_key)
-            eps, sd, n = _adler_epsilon(pts)
             if name == "defective":
                 notes[f"{key}_defective_adler_epsilon"] = [
                     math.sqrt(max(p["eta_rate"] ** 2 - p["rate"] ** 2, 0.0))
@@ -1106,7 +1160,7 @@ def draw_22(ctx: Context, results: dict, path: Path) -> dict:
         ax.set_xlabel(xlabel)
         ax.set_ylabel("modal precession rate d theta/dt [rad/s]")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=7, loc="upper left")
         ax.set_title(f"({'a' if key == 'ac' else 'b'}) versus {xlabel.split(' [')[0]}, {fixed}"
                      " (grey bands: no oscillation / contact)", fontsize=9)
     mode = ("pump at the tongue centre" if op["excitation.detuning_mode"] == "tongue_center"
@@ -1168,23 +1222,32 @@ def draw_23(ctx: Context, results: dict, path: Path) -> dict:
             sub[f"{w:g}"] = {"deviation_rad_s": list(dev), "ideal_rate": ref,
                              "points": _point_notes(pts, name),
                              "first_locked_defect": min(locked) if locked else None}
+        reds = [phase_reduction_for(ctx.ideal.updated({name: float(d)}), ctx.basis)
+                for d in grid]
+        drift = [_drift_amplitude(r) for r in reds]
+        top = reds[-1]
+        fine = np.linspace(0.0, grid[-1], 301)
+        for i, w in enumerate(FIG23_RATES):
+            pred = [(r.mean_rate(w) if r is not None else math.nan) - c.eta * w for r in reds]
+            sub[f"{w:g}"]["phase_reduction_deviation_rad_s"] = pred
+            if top is not None and grid[-1] > 0:      # F is linear in the defect amplitude
+                line = [replace(top, drift=top.drift * (d / grid[-1])).mean_rate(w) - c.eta * w
+                        for d in fine]
+                ax.plot(fine, line, "--", color=f"C{i}", lw=1)
+        sub["phase_reduction_drift_amplitude_rad_s"] = drift
+        nz = [(f, d) for f, d in zip(drift, grid, strict=True) if d > 0 and math.isfinite(f)]
+        if nz:
+            sub["phase_reduction_drift_per_unit_defect_rad_s"] = float(nz[-1][0] / nz[-1][1])
         if kappas:
-            kappa = float(np.median(kappas))
-            fine = np.linspace(0.0, grid[-1], 300)
-            for i, w in enumerate(FIG23_RATES):
-                er = c.eta * w
-                ax.plot(fine, _adler(np.full_like(fine, er), kappa * fine) - er, ":",
-                        color=f"C{i}", lw=1)
-            sub["adler_kappa_rad_s"] = kappa
+            sub["adler_kappa_rad_s"] = float(np.median(kappas))
             sub["adler_kappa_spread"] = [float(np.min(kappas)), float(np.max(kappas))]
         ax.set_xlabel(f"defect amplitude {label} [1]")
         ax.set_ylabel("rate - ideal-disk rate [rad/s] (> 0: slower, eta < 0)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-        ax.set_title(f"({'a' if label == 'd_E' else 'b'}) versus {label} (dotted: Adler law, "
-                     f"eps = kappa {label}"
-                     + (f", kappa = {sub['adler_kappa_rad_s']:.3g} rad/s)" if kappas else ")"),
-                     fontsize=9)
+        per_unit = sub.get("phase_reduction_drift_per_unit_defect_rad_s", math.nan)
+        ax.set_title(f"({'a' if label == 'd_E' else 'b'}) versus {label} (dashed: phase "
+                     f"reduction, max|F| = {per_unit:.3g} rad/s x {label})", fontsize=9)
         sub["grid"] = list(grid)
         sub["split_hz_at_max"] = _split_hz(ctx.ideal.updated({name: float(grid[-1])}),
                                            ctx.basis)
