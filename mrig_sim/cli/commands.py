@@ -165,11 +165,20 @@ def cmd_coefficients(args: argparse.Namespace) -> int:
 def cmd_simulate(args: argparse.Namespace) -> int:
     from mrig_sim.sensor.run import simulate  # noqa: PLC0415 - keeps 'modes' start-up small
 
+    if getattr(args, "seed", None) is not None:
+        args.assignments = [*args.assignments, f"seed={args.seed}"]
+    if getattr(args, "out", None):
+        from .analysis_commands import simulate_to_bag  # noqa: PLC0415
+
+        return simulate_to_bag(args)
+    if getattr(args, "change", None):
+        raise ValueError("--change needs --out (parameter changes are recorded in the bag)")
     params = _params(args)
     profile = parse_profile(args.rate_profile, args.duration)
     progress = _progress_bar(args.duration, quiet=args.quiet)
+    output_rate = 1000.0 if args.output_rate is None else args.output_rate
     try:
-        result = simulate(params, profile, args.duration, args.output_rate, args.model,
+        result = simulate(params, profile, args.duration, output_rate, args.model,
                           progress=progress)
     finally:
         if progress is not None:
@@ -228,3 +237,4 @@ def add_more(sub: argparse._SubParsersAction, add_parameter_options) -> None:
 
 _EXTRA: list = []
 from . import figures_command  # noqa: E402, F401  (registers `mrig-sim figures`)
+from . import analysis_commands  # noqa: E402, F401  (registers analyze, compare, demo, ...)

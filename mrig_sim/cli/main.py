@@ -75,8 +75,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="true base rate about +z, e.g. constant:0.5 or steps:0@0,1@1,-1@2")
     p.add_argument("--duration", required=True, type=float, metavar="SECONDS",
                    help="simulated time [s]")
-    p.add_argument("--output-rate", type=float, default=1000.0, metavar="HZ",
-                   help="output sample rate [Hz] (default 1000)")
+    p.add_argument("--output-rate", type=float, default=None, metavar="HZ",
+                   help="output sample rate [Hz] (default 1000; with --out the publish_rate "
+                        "parameter, default 200, as the node)")
     p.add_argument("--model", choices=("averaged", "full"), default="averaged",
                    help="averaged slow flow (default) or the full fast modal ODE (very slow: "
                         "for validation over milliseconds)")
@@ -84,6 +85,14 @@ def build_parser() -> argparse.ArgumentParser:
                                                   "estimated angle")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--out", metavar="BAGDIR",
+                   help="write the run as a rosbag2 (MCAP) bag with the node's topics and "
+                        "custom_data (must not exist); then print the bag summary")
+    p.add_argument("--seed", type=int, metavar="N",
+                   help="seed of the noise (same as --set seed=N)")
+    p.add_argument("--change", metavar="T:NAME=VALUE", action="append", default=[],
+                   help="with --out: change a parameter at simulated time T [s] while running "
+                        "(recorded as a ParameterEvent, as on the node); repeatable")
     p.set_defaults(func=commands.cmd_simulate)
     commands.add_more(sub, _add_parameter_options)
     return parser

@@ -1,0 +1,256 @@
+"""Offline (batch) runs written as rosbag2 bags: the node's bag without a ROS graph.
+
+:func:`write_batch_bag` drives :class:`~mrig_sim.sensor.core.GyroCore` at the output rate
+under a rate profile and writes what the node records (``mrig_sim/node/recorder.py``): the
+same topics, types, QoS and message builders (:mod:`mrig_sim.node.messages`), so that an
+offline bag and a node bag differ only in timing.
+
+* Topics (root namespace): ``/imu``, ``/resonator/orbit``, ``/resonator/pattern``,
+  ``/resonator/rate``, ``/resonator/amplitudes`` every output sample; ``/diagnostics`` once per
+  simulated second; ``/parameter_events`` one event with every parameter as
+  ``new_parameters`` at t = 0 (the node writes the same when its bag opens); and the true
+  input rate on ``/angular_rate`` (``geometry_msgs/msg/Vector3Stamped``, vector.z [rad/s],
+  the QoS of the node's input subscription) -- the rate in effect from each sample on, as a
+  perfect rate publisher would send it.
+* Timing: sample k is stamped ``round(k * 1e9 / output_rate)`` ns (simulated time from 0).
+  Sample 0 is the state at t = 0 before any step (as the node's first timer tick); each later
+  sample follows one :meth:`GyroCore.advance` over the output interval, split at the
+  profile's breakpoints exactly as the node's profile input does
+  (:class:`mrig_sim.node.inputs.ProfileRateInput`).
+* ``custom_data``: ``parameters`` (JSON of the full parameter set, ``publish_rate`` = the
+  output rate), ``seed``, ``package_version``, ``node_name`` (``/mrig_gyro``),
+  ``mrig_sim_source`` = ``simulate``, ``rate_profile``, ``duration``, ``output_rate``
+  (and ``initial_state`` when a start state was given).
+* Determinism: no wall-clock value is written anywhere; the same parameters (seed included),
+  profile, duration and output rate give byte-identical message payloads, and a byte-identical
+  ``.mcap`` when the bag directory has the same name (the name is in the MCAP metadata).
+
+A contact (the rim reaching the electrodes) does not stop the run: as on the node the state
+stays frozen, messages keep coming and ``/diagnostics`` reports ERROR.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+import mrig_sim
+from mrig_sim.params import ParameterSet
+from mrig_sim.params.values import NODE_NAME
+from mrig_sim.sensor.core import GyroCore
+from mrig_sim.sensor.profiles import RateProfile
+
+from .writer import BagWriter
+
+NS = 1_000_000_000
+#: the node's fully qualified name in a batch bag (root namespace)
+BATCH_NODE_NAME = "/" + NODE_NAME
+#: source tag in ``custom_data`` (the node writes ``node``)
+SOURCE = "simulate"
+
+
+def qualified(name: str, namespace: str = "/") -> str:
+    """Fully qualified topic name of a node topic (relative names join the namespace)."""
+    if name.startswith("/"):
+        return name
+    return namespace.rstrip("/") + "/" + name
+
+
+@dataclass(frozen=True)
+class BatchRun:
+    """What :func:`write_batch_bag` wrote."""
+
+    path: Path
+    samples: int
+    messages: int
+    duration: float
+    output_rate: float
+    status: str                       # ok | contact (stepper status at the end)
+    final_estimated_angle: float      # [rad]
+    final_true_angle: float           # [rad]
+    bytes: int                        # size of the bag directory
+
+    def summary(self) -> dict:
+        return {"bag": str(self.path), "samples": self.samples, "messages": self.messages,
+                "duration_s": self.duration, "output_rate_hz": self.output_rate,
+                "status": self.status, "estimated_angle_rad": self.final_estimated_angle,
+                "true_angle_rad": self.final_true_angle, "bag_bytes": self.bytes}
+
+
+def _with_initial_state(model, state: np.ndarray):
+    """A copy of ``model`` whose :meth:`initial_state` is ``state`` (public API only)."""
+    x0 = np.array(state, dtype=float)
+
+    class StartState(type(model)):
+        def initial_state(self) -> np.ndarray:
+            return x0.copy()
+
+    return StartState(**{f.name: getattr(model, f.name) for f in dataclasses.fields(model)})
+
+
+def batch_custom_data(params: ParameterSet, profile: RateProfile, duration: float,
+                      output_rate: float) -> dict[str, str]:
+    """The ``custom_data`` of a batch bag (see the module docstring)."""
+    from mrig_sim.node.parameters import parameters_json  # noqa: PLC0415
+
+    return {
+        "parameters": parameters_json(params),
+        "seed": str(params["seed"]),
+        "package_version": mrig_sim.__version__,
+        "mrig_sim_source": SOURCE,
+        "node_name": BATCH_NODE_NAME,
+        "rate_profile": profile.spec,
+        "duration": repr(float(duration)),
+        "output_rate": repr(float(output_rate)),
+    }
+
+
+def _diagnostic_values(core: GyroCore, sample, published: int) -> list[tuple[str, object]]:
+    from mrig_sim.node.messages import resonator_values  # noqa: PLC0415
+
+    params = core.params
+    return resonator_values(sample, params, core.model) + [
+        ("rate input source", "profile"),
+        ("rate input", str(params["rate_input.profile"])),
+        ("imu published", published),
+        ("publish rate [Hz]", float(params["publish_rate"])),
+        ("recording", "batch (mrig-sim simulate)"),
+    ]
+
+
+def write_batch_bag(path: str | Path, params: Mapping[str, object], profile: RateProfile,
+                    duration: float, output_rate: float | None = None, *,
+                    progress: Callable[[float], None] | None = None,
+                    initial_state: Sequence[float] | None = None,
+                    changes: Sequence[tuple[float, Mapping[str, object]]] = (),
+                    compression: str = "zstd") -> BatchRun:
+    """Run the gyro for ``duration`` s under ``profile`` and record a bag at ``path``.
+
+    ``output_rate`` [Hz] defaults to the ``publish_rate`` parameter; when given, it replaces
+    ``publish_rate`` in the recorded parameters (the model's variances use it, as on the node).
+    ``initial_state`` (a, m, b, n) starts from that slow state instead of the ``initial.*``
+    standing wave (e.g. an elliptic orbit with a large quadrature; recorded in custom_data).
+    ``changes`` = ``[(t, {name: value}), ...]``: parameter changes as a user would make them
+    on the running node; ``t`` is rounded to the nearest output sample; each change is
+    validated up front, recorded as a ParameterEvent (``changed_parameters``) stamped ``t``
+    and applied from ``t`` on (the interval ending at ``t`` still runs with the old values).
+    ``progress`` is called with the simulated time after every sample. ``path`` must not
+    exist (:class:`~mrig_sim.recording.BagExistsError`). Raises ``ValueError`` for a bad
+    duration or rate, :class:`~mrig_sim.params.ParameterError` for a bad parameter.
+    """
+    from mrig_sim.node.inputs import ProfileRateInput  # noqa: PLC0415
+    from mrig_sim.node.messages import (  # noqa: PLC0415
+        PARAMETER_EVENTS,
+        RATE_INPUT_TYPES,
+        TOPICS,
+        diagnostics_message,
+        parameter_event_message,
+        sample_messages,
+        stamp,
+    )
+
+    if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
+        raise ValueError(f"--duration must be a positive number of seconds, got {duration!r}")
+    pset = params if isinstance(params, ParameterSet) else ParameterSet(params)
+    if output_rate is None:
+        output_rate = float(pset["publish_rate"])
+    if not (math.isfinite(output_rate) and output_rate > 0):
+        raise ValueError(f"--output-rate must be a positive frequency in Hz, got {output_rate!r}")
+    updates = {"publish_rate": float(output_rate), "rate_input.source": "profile",
+               "rate_input.profile": profile.spec}
+    pset = pset.updated(updates)    # ParameterError if outside the publish_rate range
+    n_out = int(math.floor(duration * output_rate + 1e-9))
+    if n_out < 1:
+        raise ValueError(f"--duration {duration:g} s is shorter than one output interval "
+                         f"(1/{output_rate:g} Hz)")
+
+    core = GyroCore(pset)
+    custom = batch_custom_data(pset, profile, duration, output_rate)
+    if initial_state is not None:
+        x0 = np.asarray(initial_state, dtype=float)
+        if x0.shape != (4,) or not np.all(np.isfinite(x0)):
+            raise ValueError(f"initial_state must be 4 finite numbers (a, m, b, n), got "
+                             f"{initial_state!r}")
+        core.apply(pset, _with_initial_state(core.model, x0))
+        core.reset()
+        custom["initial_state"] = json.dumps([float(v) for v in x0])
+
+    period_ns = NS / output_rate
+    schedule = []
+    check = pset
+    for when, upd in sorted(changes, key=lambda c: c[0]):
+        if not (math.isfinite(when) and 0.0 <= when <= duration):
+            raise ValueError(f"parameter change at t = {when!r} s is outside the run "
+                             f"[0, {duration:g}] s")
+        if any(k in upd for k in ("publish_rate", "rate_input.source", "rate_input.profile")):
+            raise ValueError("a batch run cannot change publish_rate or the rate input")
+        check = check.updated(dict(upd))           # ParameterError: refused up front
+        k_when = int(round(when * output_rate))               # onto the output grid
+        typed = {k: check[k] for k in upd}                     # 12 -> 12.0 for a float
+        schedule.append((int(round(k_when * period_ns)), typed))
+    pending, unrecorded = list(schedule), list(schedule)
+
+    source = ProfileRateInput(profile, origin=0.0)
+    in_spec = RATE_INPUT_TYPES["vector3_stamped"].spec
+    names = {key: qualified(spec.name) for key, spec in TOPICS.items()}
+    in_topic = qualified(in_spec.name)
+    frame_id = str(pset["frame_id"])
+
+    writer = BagWriter(path, custom_data=custom, compression=compression)
+    count = 0
+    try:
+        for key, spec in TOPICS.items():
+            writer.add_topic(names[key], spec.type_name, spec.bag_qos())
+        writer.add_topic(PARAMETER_EVENTS.name, PARAMETER_EVENTS.type_name,
+                         PARAMETER_EVENTS.bag_qos())
+        writer.add_topic(in_topic, in_spec.type_name, in_spec.bag_qos())
+        writer.write(PARAMETER_EVENTS.name,
+                     parameter_event_message(BATCH_NODE_NAME, 0, new=dict(pset)), 0)
+        count += 1
+        t_prev = 0.0
+        in_msg = in_spec.msg_class()
+        in_msg.header.frame_id = frame_id
+        for k in range(n_out + 1):
+            t_ns = int(round(k * period_ns))
+            t = t_ns / NS
+            while k > 0 and pending and pending[0][0] <= int(round((k - 1) * period_ns)):
+                core.apply(core.validate(pending.pop(0)[1]))     # at the step boundary
+            while unrecorded and unrecorded[0][0] <= t_ns:
+                when_ns, upd = unrecorded.pop(0)
+                writer.write(PARAMETER_EVENTS.name,
+                             parameter_event_message(BATCH_NODE_NAME, when_ns, changed=upd),
+                             when_ns)
+                count += 1
+            if k > 0:
+                for t0, t1, r0, r1 in source.segments(t_prev, t):
+                    core.advance(t1 - t0, r0, r1)
+            t_prev = t
+            sample = core.sample()
+            for key, msg in sample_messages(sample, core.state, core.params, t_ns).items():
+                writer.write(names[key], msg, t_ns)
+                count += 1
+            in_msg.header.stamp = stamp(t_ns)
+            in_msg.vector.z = float(profile.rate(t))
+            writer.write(in_topic, in_msg, t_ns)
+            count += 1
+            if k > 0 and t_ns // NS > int(round((k - 1) * period_ns)) // NS:
+                health = core.health(sample)
+                msg = diagnostics_message(t_ns, health.level, health.message,
+                                          _diagnostic_values(core, sample, k + 1))
+                writer.write(names["diagnostics"], msg, t_ns)
+                count += 1
+            if progress is not None:
+                progress(t)
+    finally:
+        writer.close()
+    size = sum(p.stat().st_size for p in Path(writer.path).iterdir() if p.is_file())
+    return BatchRun(path=Path(writer.path), samples=n_out + 1, messages=count,
+                    duration=n_out / output_rate, output_rate=float(output_rate),
+                    status=core.status, final_estimated_angle=float(sample.reading.estimated_angle),
+                    final_true_angle=float(sample.true_angle), bytes=size)
