@@ -26,7 +26,13 @@ quote them.
   single half-turn within the longest window the pattern is *locked in* (rate 0) when its
   instantaneous rate has also died out.
 
-Run times (2 cores, ``--jobs 2``) are stored in ``figures.json`` (``timing_s``).
+The defective-disk curves are compared with the first-order phase reduction of the defect on
+the pumped limit-cycle family (:func:`mrig_sim.dynamics.analytic.phase_reduction`,
+d theta/dt = eta Omega + F(theta)), which predicts the measured mean rates and the lock-in.
+
+Run times on 2 cores (``--jobs 2``, Table 1 defaults): all figures about 70 s, ``--quick``
+about 16 s (``--only 17,18 --quick`` about 5 s); each run stores its own in ``figures.json``
+(``timing_s``, per task in ``timing_s.task_seconds``).
 """
 
 from __future__ import annotations
@@ -1361,6 +1367,11 @@ def make_figures(params: ParameterSet, out_dir: str | os.PathLike, only: Iterabl
     timing["task_seconds"] = {f"{n}:{k if isinstance(k, str) else '/'.join(map(str, k))}": v
                               for (n, k), v in task_seconds.items()}
     notes: dict = {"generator": "mrig-sim figures", "quick": quick, "jobs": jobs,
+                   "method": {"continuation": CONTINUATION_NOTE,
+                              "settle_s": [settings.settle_first, settings.settle_next],
+                              "half_turns": settings.half_turns,
+                              "max_window_s": settings.max_window,
+                              "sample_dt_s": settings.sample_dt},
                    "figures": {}, "captions": {}, "files": {}}
     for number in only:
         t0 = time.perf_counter()
