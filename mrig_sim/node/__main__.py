@@ -2,6 +2,9 @@
 
 import sys
 
-from .main import main
+# Guarded: the model-rebuild worker process (multiprocessing "spawn") re-imports the main
+# module under another name, and must not start a second node.
+if __name__ == "__main__":
+    from .main import main
 
-sys.exit(main())
+    sys.exit(main())

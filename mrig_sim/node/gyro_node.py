@@ -1,7 +1,8 @@
 """``GyroNode``: the ROS 2 shell around :class:`mrig_sim.sensor.core.GyroCore` (no physics here).
 
 One timer on the node clock (``publish_rate`` Hz) does, per tick: apply accepted parameter
-changes (a structure change is prepared in a worker thread and swapped in when ready), turn
+changes (a structure change is prepared in a worker process, :mod:`.rebuild`, and swapped in
+at the first tick after it is ready; other changes are applied inline, ~1-4 ms), turn
 the clock advance into an integration interval (:class:`~mrig_sim.node.inputs.StepClock`:
 nothing while /clock is paused, a jump clamped to ``time.max_jump``), integrate the true rate
 over it piecewise (messages take effect at their arrival time), sample the sensor and publish
@@ -22,7 +23,7 @@ Service ``~/reset`` (std_srvs/Trigger): re-initialise the standing wave and zero
 from __future__ import annotations
 
 import time
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -53,6 +54,7 @@ from .messages import (
     worst_level,
 )
 from .parameters import coerce_overrides, declarations, schema_updates
+from .rebuild import Rebuilder
 from .recorder import NodeRecorder
 
 _THROTTLE = 2.0  # s between repeated warnings of one kind
@@ -85,7 +87,7 @@ class GyroNode(Node):
         self._target = params          # latest accepted parameter set
         self._applied = params         # what the core runs with
         self._rebuild = None           # (params, future, t_start) of a structure change
-        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mrig_rebuild")
+        self._rebuilder = Rebuilder()
         self._last_rebuild_s = 0.0
         self._rebuilds = 0
         self._rebuild_error = ""
@@ -255,8 +257,10 @@ class GyroNode(Node):
             if new["rate_input.source"] == "profile" and (
                     "rate_input.profile" in updates or "rate_input.source" in updates):
                 parse_profile(str(new["rate_input.profile"]), duration=None)
-        except (ParameterError, ProfileError) as exc:
+        except ParameterError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
+        except ProfileError as exc:
+            return SetParametersResult(successful=False, reason=f"rate_input.profile: {exc}")
         reason = self._recording_rule(old, new)
         if reason:
             return SetParametersResult(successful=False, reason=reason)
@@ -297,6 +301,12 @@ class GyroNode(Node):
             self._rebuild = None
             try:
                 model = future.result()
+            except BrokenProcessPool:
+                self.get_logger().warning("model rebuild worker process died; using a thread")
+                self._rebuilder.fall_back()
+                self._rebuild = (params, self._rebuilder.submit(self._core.model, params),
+                                 started)
+                return
             except Exception as exc:  # noqa: BLE001
                 self._rebuild_failed(params, exc)
                 return
@@ -308,7 +318,7 @@ class GyroNode(Node):
         if target is self._applied:
             return
         if core.needs_rebuild(self._applied, target):
-            self._rebuild = (target, self._pool.submit(core.prepare, target), time.monotonic())
+            self._rebuild = (target, self._rebuilder.submit(core.model, target), time.monotonic())
             return
         names = self._applied.changed_names(target)
         only_node = all(SPECS_BY_NAME[n].group == "node" for n in names)
@@ -395,6 +405,7 @@ class GyroNode(Node):
             ("model rebuilds", self._rebuilds),
             ("last rebuild time [s]", float(self._last_rebuild_s)),
             ("rebuild in progress", self._rebuild is not None),
+            ("rebuild worker", self._rebuilder.kind),
             ("recording", str(self._recorder.path) if self._recorder is not None else "off"),
         ]
         return level, message, values
@@ -432,7 +443,7 @@ class GyroNode(Node):
         if self._closed:
             return
         self._closed = True
-        self._pool.shutdown(wait=False, cancel_futures=True)
+        self._rebuilder.shutdown()
         rec = self._recorder
         self._close_recording()
         self.get_logger().info(

@@ -144,11 +144,12 @@ class Probe:
     everything ``mrig_gyro`` publishes and can drive it (rate input, /clock, parameters, reset).
 
     ``probe.messages[key]`` is a list of ``(receive_monotonic, msg)`` for every key of
-    :data:`mrig_sim.node.messages.TOPICS`; subscriptions are reliable with a deep queue.
+    :data:`mrig_sim.node.messages.TOPICS` (or only ``topics``); subscriptions are reliable
+    with a deep queue.
     """
 
     def __init__(self, target: str = "/" + NODE_NAME, name: str = "mrig_probe",
-                 depth: int = 5000) -> None:
+                 depth: int = 5000, topics: Sequence[str] | None = None) -> None:
         require_netns()
         import threading  # noqa: PLC0415
 
@@ -170,6 +171,8 @@ class Probe:
         self.messages: dict[str, list] = {key: [] for key in TOPICS}
         qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
         for key, spec in TOPICS.items():
+            if topics is not None and key not in topics:
+                continue
             topic = spec.name if spec.name.startswith("/") else f"{base}/{spec.name}"
             self.node.create_subscription(
                 spec.msg_class, topic,
@@ -326,11 +329,12 @@ class RunningNode:
 
     def __init__(self, workdir: str | Path, values: Mapping[str, object],
                  ros_args: Sequence[str] = (), target: str = "/" + NODE_NAME,
-                 wait_key: str | None = "imu", timeout: float = 30.0) -> None:
+                 wait_key: str | None = "imu", timeout: float = 30.0,
+                 topics: Sequence[str] | None = None) -> None:
         workdir = Path(workdir)
         workdir.mkdir(parents=True, exist_ok=True)
         self.params_file = write_params_file(workdir / "params.yaml", values)
-        self.probe = Probe(target)
+        self.probe = Probe(target, topics=topics)
         self.proc = NodeProcess(self.params_file, ros_args, cwd=workdir)
         if wait_key is not None and not self.probe.wait_for(wait_key, 1, timeout):
             out = self.output()

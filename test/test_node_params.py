@@ -1,0 +1,168 @@
+"""Live parameters through the standard parameter services (what ``ros2 param`` uses).
+
+The node runs as its own process; this process is the client (AsyncParameterClient).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.ros
+
+if os.environ.get("MRIG_SIM_NETNS") != "1":
+    pytest.fail("ROS tests must run inside tools/run_tests.sh (loopback-only network namespace, "
+                "MRIG_SIM_NETNS=1)", pytrace=False)
+
+from rcl_interfaces.msg import ParameterType  # noqa: E402
+
+from mrig_sim.node.harness import RunningNode, stamp_seconds  # noqa: E402
+
+
+def _diag_float(kv, key):
+    return float(kv[key])
+
+
+def test_set_reject_describe_atomic(tmp_path):
+    with RunningNode(tmp_path, {"publish_rate": 50.0}) as run:
+        probe = run.probe
+        # --- accepted: visible through get and in diagnostics -----------------------------
+        _, _, before = probe.wait_diagnostics(lambda lv, m, kv: "dc voltage W [V]" in kv)
+        res = probe.set({"excitation.dc_voltage": 12.0})
+        assert res[0].successful, res[0].reason
+        assert probe.get(["excitation.dc_voltage"]) == [12.0]
+        _, _, kv = probe.wait_diagnostics(
+            lambda lv, m, kv: kv.get("dc voltage W [V]") == "12", 5.0)
+        assert _diag_float(kv, "dc voltage W [V]") == 12.0
+        # the mean voltage softens the mode: the pump (tongue centre) follows
+        assert _diag_float(kv, "detuning sigma1") != _diag_float(before, "detuning sigma1")
+        # an integer for a float parameter is accepted as a double (ros2 param set ... 11)
+        res = probe.set({"excitation.dc_voltage": 11})
+        assert res[0].successful, res[0].reason
+        assert probe.get(["excitation.dc_voltage"]) == [11.0]
+
+        def unchanged():
+            return probe.get(["excitation.dc_voltage", "geometry.inner_radius",
+                              "excitation.ac_voltage"]) == [11.0, 210e-6, 4.0]
+
+        # --- rejected, each with a reason naming the parameter and the allowed range ---------
+        cases = {
+            "inner above outer": ({"geometry.inner_radius": 5e-4},
+                                  ["geometry.inner_radius", "outer_radius"]),
+            "NaN": ({"excitation.dc_voltage": math.nan},
+                    ["excitation.dc_voltage", "not finite", "[0, 200] V"]),
+            "out of range": ({"excitation.ac_voltage": 500.0},
+                             ["excitation.ac_voltage", "out of range", "[0, 200] V"]),
+            "wrong type": ({"excitation.dc_voltage": "high"},
+                           ["excitation.dc_voltage", "expected a float", "[0, 200] V"]),
+            "bool for a float": ({"excitation.ac_voltage": True},
+                                 ["excitation.ac_voltage", "[0, 200] V"]),
+            "exclusive bound": ({"geometry.inner_radius": 0.0},
+                                ["geometry.inner_radius", "(0, 0.1] m"]),
+            "bad choice": ({"rate_input.type": "pose"}, ["rate_input.type", "'odometry'"]),
+            "bad profile": ({"rate_input.source": "profile", "rate_input.profile": "wobble:1"},
+                            ["rate_input.profile", "unknown kind"]),
+        }
+        reasons = {}
+        for label, (values, words) in cases.items():
+            res = probe.set(values, atomically=True)
+            assert not res.successful, label
+            for word in words:
+                assert word in res.reason, (label, res.reason)
+            reasons[label] = res.reason
+            assert unchanged(), label
+        # unknown name: rclpy itself refuses (undeclared parameter)
+        res = probe.set({"excitation.dc_voltge": 12.0})
+        assert not res[0].successful
+        assert "undeclared" in res[0].reason
+        reasons["unknown name"] = res[0].reason
+        # atomic request with one bad value changes nothing
+        res = probe.set({"excitation.dc_voltage": 13.0, "excitation.ac_voltage": -1.0},
+                        atomically=True)
+        assert not res.successful and "excitation.ac_voltage" in res.reason
+        assert unchanged()
+        # ... and with good values applies all of them at once
+        res = probe.set({"excitation.dc_voltage": 10.0, "excitation.ac_voltage": 3.5},
+                        atomically=True)
+        assert res.successful, res.reason
+        _, _, kv = probe.wait_diagnostics(lambda lv, m, kv: kv.get("ac voltage dW [V]") == "3.5")
+        assert kv["dc voltage W [V]"] == "10"
+        for label, reason in reasons.items():
+            print(f"{label:18s} -> {reason}")
+
+        # --- describe: units, ranges, types ------------------------------------------------
+        d_dc, d_b, d_n, d_src = probe.describe(["excitation.dc_voltage", "geometry.inner_radius",
+                                                "resonator.mode_number", "rate_input.source"])
+        assert d_dc.type == ParameterType.PARAMETER_DOUBLE and not d_dc.read_only
+        assert "unit V" in d_dc.description and "[0, 200] V" in d_dc.description
+        assert (d_dc.floating_point_range[0].from_value,
+                d_dc.floating_point_range[0].to_value) == (0.0, 200.0)
+        assert "unit m" in d_b.description and "outer_radius" in d_b.additional_constraints
+        assert d_n.type == ParameterType.PARAMETER_INTEGER
+        assert (d_n.integer_range[0].from_value, d_n.integer_range[0].to_value) == (2, 20)
+        assert d_src.type == ParameterType.PARAMETER_STRING
+        assert "'profile'" in d_src.additional_constraints
+        # every schema parameter is declared
+        from mrig_sim.params import ALL_SPECS
+
+        listed = probe.result(probe.params.list_parameters()).result.names
+        assert {s.name for s in ALL_SPECS} <= set(listed)
+
+        # --- publish_rate and frame_id are live -------------------------------------------
+        res = probe.set({"publish_rate": 100.0, "frame_id": "other_frame"})
+        assert all(r.successful for r in res)
+        assert probe.wait_until(lambda: probe.last("imu").header.frame_id == "other_frame", 5.0)
+        time.sleep(1.0)
+        recent = [stamp_seconds(m) for t, m in probe.messages["imu"]
+                  if m.header.frame_id == "other_frame"][-60:]
+        assert np.median(np.diff(recent)) == pytest.approx(0.01, rel=0.1)
+        assert run.proc.alive()
+
+
+def test_geometry_change_does_not_stall_publication(tmp_path):
+    # 50 Hz: a stall during a re-solve (60-130 ms on an idle machine, longer on a busy one: the
+    # worker runs at nice 19) would show as a gap of at least the rebuild time, while the
+    # scheduler noise of a shared, fully loaded 2-core machine (gaps up to ~30 ms seen at any
+    # rate, with or without rebuilds) stays below 3 periods = 60 ms
+    rate = 50.0
+    with RunningNode(tmp_path, {"publish_rate": rate}, topics=("imu", "diagnostics")) as run:
+        probe = run.probe
+        _, _, kv0 = probe.wait_diagnostics(lambda lv, m, kv: "natural frequency [Hz]" in kv)
+        f0 = _diag_float(kv0, "natural frequency [Hz]")
+        start = len(probe.messages["imu"])
+        t0 = time.monotonic()
+        rebuilds = 0
+        for i, outer in enumerate((430e-6, 440e-6, 420e-6, 425e-6)):
+            res = probe.set({"geometry.outer_radius": outer})
+            assert res[0].successful, res[0].reason
+            rebuilds += 1
+            _, _, kv = probe.wait_diagnostics(
+                lambda lv, m, kv: kv.get("model rebuilds") == str(rebuilds), 10.0)
+            assert kv["model rebuilds"] == str(rebuilds)
+        # structure change of the material too (also a re-solve)
+        res = probe.set({"material.youngs_modulus": 160e9})
+        assert res[0].successful
+        _, _, kv = probe.wait_diagnostics(
+            lambda lv, m, kv: kv.get("model rebuilds") == str(rebuilds + 1), 10.0)
+        elapsed = time.monotonic() - t0
+        assert _diag_float(kv, "natural frequency [Hz]") < f0     # softer disk, lower f
+        assert float(kv["outer radius [m]"]) == pytest.approx(425e-6)
+        rebuild_s = _diag_float(kv, "last rebuild time [s]")
+        time.sleep(0.1)
+        imus = [m for _, m in probe.messages["imu"][start:]]
+        recv = np.array([t for t, _ in probe.messages["imu"][start:]])
+    stamps = np.array([stamp_seconds(m) for m in imus])
+    gaps = np.diff(stamps)
+    period = 1.0 / rate
+    print(f"{len(imus)} imu in {elapsed:.2f} s during 5 rebuilds (last {rebuild_s * 1e3:.0f} ms);"
+          f" stamp gap max {gaps.max() * 1e3:.2f} ms, receive gap max "
+          f"{np.diff(recv).max() * 1e3:.2f} ms")
+    # a stall of the timer during a rebuild would show as a gap of about the rebuild time
+    assert rebuild_s > gaps.max() - period
+    assert gaps.max() <= 3 * period, gaps.max()
+    assert len(imus) >= 0.9 * elapsed * rate
+    assert all(math.isfinite(m.angular_velocity.z) for m in imus)
