@@ -61,6 +61,8 @@ SETTLE_FRACTION = 0.25
 #: shortest reported segment [samples]
 MIN_SAMPLES = 4
 RAD_S_TO_DEG_H = 180.0 / math.pi * 3600.0
+#: |analytic rate| [rad/s] below which precession_rel_error is not evaluated (rest)
+PRECESSION_FLOOR = 1e-9
 #: parameters whose change starts a new epoch
 EPOCH_PREFIXES = ("rate_input.", "publish_rate")
 
@@ -72,7 +74,7 @@ TOLERANCE_NAMES = {
     "segment_angle_error_rad": "max |angle error accumulated within a segment| [rad]",
     "unexplained_drift_deg_h": "max |measured - analytic| / |eta| [deg/h]",
     "precession_rel_error": "max |measured - analytic| / |analytic| (segments with "
-                            "analytic != 0)",
+                            "|analytic| > 1e-9 rad/s)",
     "scale_factor_error": "max |scale factor - 1| (segments with a nonzero rate)",
 }
 
@@ -80,7 +82,7 @@ TOLERANCE_NAMES = {
 def _tol_value(name: str, seg: dict) -> float | None:
     if name == "precession_rel_error":
         a, m = seg["analytic_precession_rate_rad_s"], seg["measured_precession_rate_rad_s"]
-        return None if a == 0 else abs(m - a) / abs(a)
+        return None if abs(a) <= PRECESSION_FLOOR else abs(m - a) / abs(a)
     if name == "scale_factor_error":
         sf = seg["scale_factor"]
         return None if sf is None else abs(sf - 1.0)

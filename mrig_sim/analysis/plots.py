@@ -28,8 +28,10 @@ def _pyplot():
 
 
 def _shade_segments(ax, analysis: Analysis) -> None:
-    for seg, win in zip(analysis.segments, analysis.windows, strict=True):
-        ax.axvspan(analysis.data.t[win[0]], seg.end, color="0.92", lw=0, zorder=0)
+    """Grey bands: the fit windows of the segments."""
+    for k, (seg, win) in enumerate(zip(analysis.segments, analysis.windows, strict=True)):
+        ax.axvspan(analysis.data.t[win[0]], seg.end, color="0.92", lw=0, zorder=0,
+                   label="fit windows" if k == 0 else None)
 
 
 def write_plots(analysis: Analysis, out_dir: str | Path, stem: str | None = None) -> list[Path]:
@@ -47,7 +49,6 @@ def write_plots(analysis: Analysis, out_dir: str | Path, stem: str | None = None
     ax1.plot(t, analysis.true_angle, label="true angle (integral of the true rate)", lw=2)
     ax1.plot(t, data.yaw, "--", label="estimated angle (Imu yaw)", lw=1.2)
     ax1.set_ylabel("rotation angle [rad]")
-    ax1.legend(loc="best")
     ax1.set_title(f"{stem}: rotation angle")
     ax2.plot(t, data.yaw - analysis.true_angle, color="C3", lw=1)
     ax2.set_ylabel("estimated - true [rad]")
@@ -55,6 +56,7 @@ def write_plots(analysis: Analysis, out_dir: str | Path, stem: str | None = None
     for ax in (ax1, ax2):
         _shade_segments(ax, analysis)
         ax.grid(alpha=0.3)
+    ax1.legend(loc="best")
     paths.append(_save(fig, out / f"{stem}_angle.png", plt))
 
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True,

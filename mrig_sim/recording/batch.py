@@ -25,6 +25,9 @@ offline bag and a node bag differ only in timing.
   profile, duration and output rate give byte-identical message payloads, and a byte-identical
   ``.mcap`` when the bag directory has the same name (the name is in the MCAP metadata).
 
+As the node's recorder, the bag is flushed (an MCAP chunk ends) once per simulated second, so an
+interrupted run leaves a recoverable bag (``python -m mrig_sim.recording BAG``).
+
 A contact (the rim reaching the electrodes) does not stop the run: as on the node the state
 stays frozen, messages keep coming and ``/diagnostics`` reports ERROR.
 """
@@ -129,7 +132,7 @@ def write_batch_bag(path: str | Path, params: Mapping[str, object], profile: Rat
                     progress: Callable[[float], None] | None = None,
                     initial_state: Sequence[float] | None = None,
                     changes: Sequence[tuple[float, Mapping[str, object]]] = (),
-                    compression: str = "zstd") -> BatchRun:
+                    namespace: str = "/", compression: str = "zstd") -> BatchRun:
     """Run the gyro for ``duration`` s under ``profile`` and record a bag at ``path``.
 
     ``output_rate`` [Hz] defaults to the ``publish_rate`` parameter; when given, it replaces
@@ -140,6 +143,8 @@ def write_batch_bag(path: str | Path, params: Mapping[str, object], profile: Rat
     on the running node; ``t`` is rounded to the nearest output sample; each change is
     validated up front, recorded as a ParameterEvent (``changed_parameters``) stamped ``t``
     and applied from ``t`` on (the interval ending at ``t`` still runs with the old values).
+    ``namespace`` puts the node's relative topics (and its name) in a namespace, as
+    ``--ros-args -r __ns:=/NS`` does on the node.
     ``progress`` is called with the simulated time after every sample. ``path`` must not
     exist (:class:`~mrig_sim.recording.BagExistsError`). Raises ``ValueError`` for a bad
     duration or rate, :class:`~mrig_sim.params.ParameterError` for a bad parameter.
@@ -171,7 +176,11 @@ def write_batch_bag(path: str | Path, params: Mapping[str, object], profile: Rat
                          f"(1/{output_rate:g} Hz)")
 
     core = GyroCore(pset)
+    if not namespace.startswith("/"):
+        raise ValueError(f"namespace must start with '/', got {namespace!r}")
+    node_name = qualified(NODE_NAME, namespace)
     custom = batch_custom_data(pset, profile, duration, output_rate)
+    custom["node_name"] = node_name
     if initial_state is not None:
         x0 = np.asarray(initial_state, dtype=float)
         if x0.shape != (4,) or not np.all(np.isfinite(x0)):
@@ -198,8 +207,8 @@ def write_batch_bag(path: str | Path, params: Mapping[str, object], profile: Rat
 
     source = ProfileRateInput(profile, origin=0.0)
     in_spec = RATE_INPUT_TYPES["vector3_stamped"].spec
-    names = {key: qualified(spec.name) for key, spec in TOPICS.items()}
-    in_topic = qualified(in_spec.name)
+    names = {key: qualified(spec.name, namespace) for key, spec in TOPICS.items()}
+    in_topic = qualified(in_spec.name, namespace)
     frame_id = str(pset["frame_id"])
 
     writer = BagWriter(path, custom_data=custom, compression=compression)
@@ -211,7 +220,7 @@ def write_batch_bag(path: str | Path, params: Mapping[str, object], profile: Rat
                          PARAMETER_EVENTS.bag_qos())
         writer.add_topic(in_topic, in_spec.type_name, in_spec.bag_qos())
         writer.write(PARAMETER_EVENTS.name,
-                     parameter_event_message(BATCH_NODE_NAME, 0, new=dict(pset)), 0)
+                     parameter_event_message(node_name, 0, new=dict(pset)), 0)
         count += 1
         t_prev = 0.0
         in_msg = in_spec.msg_class()
@@ -224,7 +233,7 @@ def write_batch_bag(path: str | Path, params: Mapping[str, object], profile: Rat
             while unrecorded and unrecorded[0][0] <= t_ns:
                 when_ns, upd = unrecorded.pop(0)
                 writer.write(PARAMETER_EVENTS.name,
-                             parameter_event_message(BATCH_NODE_NAME, when_ns, changed=upd),
+                             parameter_event_message(node_name, when_ns, changed=upd),
                              when_ns)
                 count += 1
             if k > 0:
@@ -245,6 +254,7 @@ def write_batch_bag(path: str | Path, params: Mapping[str, object], profile: Rat
                                           _diagnostic_values(core, sample, k + 1))
                 writer.write(names["diagnostics"], msg, t_ns)
                 count += 1
+                writer.flush()        # one chunk per simulated second, as the node's recorder
             if progress is not None:
                 progress(t)
     finally:
