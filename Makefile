@@ -19,7 +19,7 @@ STAMP := $(VENV)/.mrig_sim-setup.stamp
 NETNS := tools/netns_run.sh
 
 # The main job of `make demo`; change it here (or `make demo DEMO_CMD='...'`).
-DEMO_CMD ?= $(VBIN)/mrig-sim modes
+DEMO_CMD ?= tools/demo.sh
 
 .PHONY: help setup share-links demo test lint bench clean distclean
 

@@ -21,7 +21,7 @@ each bag's first sample, up to the shorter duration); the constant-rate segments
 in order and must have the same true rates (else the inputs differ: regression).  For each
 matched segment the statistics :data:`STATISTICS` are compared:
 
-    |S - S_ref| <= atol_S + rtol_S |S_ref| + J_S
+    |S - S_ref| <= atol_S + rtol_S |S_ref| + J_S + N_S
 
 ``atol_S`` / ``rtol_S`` are the defaults in :data:`STATISTICS` (integration-step differences:
 the node's RK4 steps follow its timer, the batch's the output grid), and ``J_S`` is the
@@ -30,6 +30,13 @@ moved by +/- delta and the segment's end by -delta, with delta = the largest sam
 of the two bags (the node's timer jitter plus the unknown phase of its samples relative to the
 steps).  For the ideal disk J is ~0 and the rates must agree to ~1e-6 relative; where the
 output varies inside a segment (start-up, defect lock-in) J grows with that variation.
+``N_S`` is the **noise allowance** for the statistics read from the Imu, which carries the
+seeded white rate noise (``noise.angle_random_walk`` = N, the larger of the two bags): the
+node draws its noise per timer step, so its realisation differs from the batch's even with
+the same seed; two independent realisations differ by sqrt(2) N / sqrt(T) in a mean rate over
+a window of T seconds and by sqrt(2) N sqrt(t) in an angle at time t.  ``N_S`` is
+:data:`NOISE_SIGMAS` (4) times that for ``rate_output_mean_rad_s`` and ``angle_error_rad``,
+0 for the others (they come from the noise-free resonator state).
 
 Both rules also compare the recorded model parameters (``custom_data`` ``parameters``: every
 model parameter, plus ``publish_rate`` and ``rate_input.profile`` in the exact mode): a
@@ -68,6 +75,8 @@ STATISTICS = {
     "energy_mean": (1e-6, 1e-9, "gap^2"),
     "quadrature_mean": (1e-6, 1e-9, "gap"),
 }
+#: noise allowance of the statistical rule, in standard deviations
+NOISE_SIGMAS = 4.0
 #: parameters compared besides the model parameters (exact mode)
 EXTRA_PARAMETERS = ("publish_rate", "rate_input.profile")
 _SKIP = "__msgtype__"
@@ -355,6 +364,7 @@ def compare_statistical(bag, reference, tol: Tolerances, ignore_parameters: bool
     if len(sa) != len(sb):
         problems.append(f"{len(sa)} constant-rate segments vs {len(sb)} in the reference "
                         f"(over the common {t_max:.3f} s)")
+    arw = max(_arw(a.data.parameters), _arw(b.data.parameters))
     rows = []
     for i in range(min(len(sa), len(sb))):
         ra, rb = sa[i], sb[i]
@@ -370,18 +380,23 @@ def compare_statistical(bag, reference, tol: Tolerances, ignore_parameters: bool
                 shifted = _stats(data, an, i, *shifts)
                 for k in STATISTICS:
                     jitter[k] = max(jitter[k], abs(shifted[k] - row[k]))
+        window = max(rb["t_end"] - rb["fit_t_start"], 1e-9)
+        noise = dict.fromkeys(STATISTICS, 0.0)
+        noise["rate_output_mean_rad_s"] = NOISE_SIGMAS * math.sqrt(2.0) * arw / math.sqrt(window)
+        noise["angle_error_rad"] = NOISE_SIGMAS * math.sqrt(2.0) * arw * math.sqrt(
+            max(rb["t_end"], 0.0))
         stats = {}
         ok_all = True
         for k, (rtol0, atol0, unit) in STATISTICS.items():
             rtol = tol.lookup("rtol", "", k, rtol0)
             atol = tol.lookup("atol", "", k, atol0)
             v, r = ra[k], rb[k]
-            limit = atol + rtol * abs(r) + jitter[k]
+            limit = atol + rtol * abs(r) + jitter[k] + noise[k]
             diff = abs(v - r)
             ok = diff <= limit
             ok_all &= ok
             stats[k] = {"value": v, "reference": r, "difference": diff, "tolerance": limit,
-                        "jitter": jitter[k], "unit": unit, "ok": ok}
+                        "jitter": jitter[k], "noise": noise[k], "unit": unit, "ok": ok}
         rows.append({"index": i, "t_start": rb["t_start"], "t_end": rb["t_end"],
                      "true_rate_rad_s": rb["true_rate_rad_s"], "ok": ok_all, "statistics": stats})
     params = parameter_differences(a.data.custom, b.data.custom, ())
@@ -399,6 +414,13 @@ def compare_statistical(bag, reference, tol: Tolerances, ignore_parameters: bool
             "common_span_s": t_max, "delta_s": delta, "settle_fraction": settle,
             "problems": problems, "parameters": params, "segments": rows,
             "first_difference": brief(first), "worst_difference": brief(worst)}
+
+
+def _arw(params: dict) -> float:
+    try:
+        return float(params.get("noise.angle_random_walk", 0.0))
+    except (TypeError, ValueError):
+        return 0.0
 
 
 # -- entry ---------------------------------------------------------------------------------------

@@ -186,8 +186,10 @@ def _demo_node(out: Path, settings, duration: float) -> Path:
     from mrig_sim.node.harness import NodeProcess, write_params_file  # noqa: PLC0415
 
     bag = _unique(out / "node_bag")
+    # time.max_jump 1 s: on a loaded machine a timer stall is integrated in full instead of
+    # clamped (the default 0.1 s would drop the rest and the angle would lag the truth)
     values = {"rate_input.source": "profile", "rate_input.profile": DEMO_PROFILE,
-              "recording.enabled": True, "recording.path": str(bag)}
+              "recording.enabled": True, "recording.path": str(bag), "time.max_jump": 1.0}
     values.update(parse_assignment(text) for text in settings)
     params_file = write_params_file(out / "node_params.yaml", values)
     print(f"demo: starting the node: python -m mrig_sim.node --ros-args --params-file "
