@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -181,3 +182,21 @@ def test_namespaced_bag_and_settle_option(tmp_path):
                         rel_tol=1e-6)
     with pytest.raises(ValueError, match="settle"):
         analyze(data, settle=1.0)
+
+
+def test_demo_batch_form(tmp_path, capsys, monkeypatch):
+    """``mrig-sim demo``: 20 s steps profile (zero and both signs) -> bag, table, plot files."""
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), "--quiet"]) == 0
+    text = capsys.readouterr().out
+    assert "batch_bag" in text and "deg/h" in text
+    plots = [line.split("plot: ", 1)[1] for line in text.splitlines()
+             if line.startswith("plot: ")]
+    assert len(plots) == 4 and all(Path(p).is_file() for p in plots)
+    rep = analyze(read_bag(out / "batch_bag")).report
+    rates = [s["true_rate_rad_s"] for s in rep["segments"]]
+    assert 0.0 in rates and min(rates) < 0 < max(rates) and rep["summary"]["duration_s"] == 20
+    # the node form refuses to start DDS outside the loopback-only namespace
+    monkeypatch.delenv("MRIG_SIM_NETNS", raising=False)
+    assert main(["demo", "--node", "--out", str(out), "--quiet"]) == 2
+    assert "network namespace" in capsys.readouterr().err

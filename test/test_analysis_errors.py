@@ -136,3 +136,29 @@ def test_no_traceback_from_a_real_process(tmp_path):
     assert proc.returncode == 2
     assert proc.stdout == ""
     assert_one_line(proc.stderr, "no such file or directory")
+
+
+def test_bag_recorded_by_another_recorder_needs_the_parameters(tmp_path, capsys, good):
+    """The gyro's topics re-recorded without mrig_sim's custom_data and parameter events (as
+    ``ros2 bag record /imu /resonator/...`` would): analyze asks for --config/--set, and
+    works with them."""
+    from rosbags.highlevel import AnyReader  # noqa: PLC0415
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    path = tmp_path / "rerecorded"
+    with AnyReader([good]) as reader, Writer(path, version=9,
+                                             storage_plugin=StoragePlugin.MCAP) as writer:
+        conns = {}
+        for conn in reader.connections:
+            if conn.topic.startswith(("/imu", "/resonator/")):
+                conns[conn.topic] = writer.add_connection(conn.topic, conn.msgtype,
+                                                          typestore=store)
+        for conn, ts, raw in reader.messages():
+            if conn.topic in conns:
+                writer.write(conns[conn.topic], ts, raw)
+    rc, err = run_cli(capsys, "analyze", str(path))
+    assert rc == 2
+    assert_one_line(err, "no mrig_sim parameters", "--config/--set")
+    assert main(["analyze", str(path), "--set", "excitation.dc_voltage=10", "--json"]) == 0
+    assert main(["analyze", str(path), "--set", "excitation.dc_voltage=-1"]) == 2
+    assert "excitation.dc_voltage" in capsys.readouterr().err

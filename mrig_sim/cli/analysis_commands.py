@@ -178,11 +178,15 @@ def _demo_batch(out: Path, settings, quiet: bool) -> Path:
     return bag
 
 
-def _demo_node(out: Path, settings, duration: float) -> Path:
-    """Run the node for ``duration`` s (profile input, recording), stop it with SIGINT."""
+def _require_netns() -> None:
     if os.environ.get("MRIG_SIM_NETNS") != "1":
         raise ValueError("mrig-sim demo --node starts a ROS node: run it inside a "
                          "loopback-only network namespace (tools/netns_run.sh, or 'make demo')")
+
+
+def _demo_node(out: Path, settings, duration: float) -> Path:
+    """Run the node for ``duration`` s (profile input, recording), stop it with SIGINT."""
+    _require_netns()
     from mrig_sim.node.harness import NodeProcess, write_params_file  # noqa: PLC0415
 
     bag = _unique(out / "node_bag")
@@ -217,6 +221,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from mrig_sim.analysis.analyze import format_table  # noqa: PLC0415
     from mrig_sim.analysis.compare import compare_bags, format_report  # noqa: PLC0415
 
+    if args.node:
+        _require_netns()
+    if not (args.duration > 0 and args.duration <= 3600):
+        raise ValueError(f"--duration must be in (0, 3600] s, got {args.duration!r}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     settings = list(DEMO_SETTINGS if not args.ideal else ()) + list(args.assignments)
@@ -250,8 +258,10 @@ def register(sub: argparse._SubParsersAction, add_parameter_options) -> None:
                     "parameter epochs; per segment print the true rate, the measured modal "
                     "precession rate, the analytic rate of eq. (4.7) on the recorded r, q "
                     "(eta*Omega and the nonlinear term), the drift (rad/s and deg/h, input-"
-                    "rate equivalent), the scale factor and the angle error. Exit 1 when a "
-                    "--tolerance is exceeded, 2 on an unreadable bag.",
+                    "rate equivalent), the scale factor and the angle error. --config/--set "
+                    "supply or override the recorded parameters (a bag recorded by another "
+                    "recorder, e.g. ros2 bag record, has none). Exit 1 when a --tolerance is "
+                    "exceeded, 2 on an unreadable bag.",
         epilog="tolerance names: " + "; ".join(f"{k}: {v}" for k, v in TOLERANCE_NAMES.items()))
     p.add_argument("bag", metavar="BAGDIR", help="rosbag2 bag directory (or its .mcap)")
     p.add_argument("--json", action="store_true",
