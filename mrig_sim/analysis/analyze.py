@@ -8,7 +8,8 @@ before its first one (the instant of the step when steps fall on the output grid
 bags) and ends at its last sample.  The very first sample (t = 0, no step integrated yet) joins
 the segment after it; segments of fewer than :data:`MIN_SAMPLES` samples (transitions, ramps)
 are not reported.  A run without any constant-rate segment (sine, ramp) is reported as one
-segment with ``"constant": false`` and its time-weighted mean rate.
+segment with ``"constant": false``: its true, measured and analytic rates are then means over
+the fit window (angle changes divided by the window's duration).
 
 Per segment, over the **fit window** -- the segment without its first ``settle`` fraction
 (default :data:`SETTLE_FRACTION` = 0.25, ``--settle``; it skips the transient after a step or a
@@ -61,6 +62,8 @@ SETTLE_FRACTION = 0.25
 #: shortest reported segment [samples]
 MIN_SAMPLES = 4
 RAD_S_TO_DEG_H = 180.0 / math.pi * 3600.0
+#: |true rate| [rad/s] below which no scale factor is reported
+RATE_FLOOR = 1e-9
 #: |analytic rate| [rad/s] below which precession_rel_error is not evaluated (rest)
 PRECESSION_FLOOR = 1e-9
 #: parameters whose change starts a new epoch
@@ -282,13 +285,20 @@ def segment_stats(data: BagData, seg: Segment, win: np.ndarray, model, true_ang:
     coeffs = model.coefficients
     eta = float(coeffs.eta)
     t = data.t[win]
-    omega_true = seg.rate
-    measured = slope(t, data.modal_angle[win])
-    rates = data.true_rate[win] if seg.constant else np.full(len(win), omega_true)
+    rates = data.true_rate[win]
     analytic_each = free_precession_rate(coeffs, rates, data.major[win], data.quadrature[win])
-    analytic = float(np.mean(analytic_each))
+    if seg.constant:
+        omega_true = seg.rate
+        measured = slope(t, data.modal_angle[win])
+        analytic = float(np.mean(analytic_each))
+    else:                   # varying rate: means over the window (angle change / duration)
+        span = float(t[-1] - t[0])
+        omega_true = float(true_ang[win[-1]] - true_ang[win[0]]) / span
+        measured = float(data.modal_angle[win[-1]] - data.modal_angle[win[0]]) / span
+        w = np.diff(t)
+        analytic = float(np.sum(0.5 * (analytic_each[1:] + analytic_each[:-1]) * w) / span)
     linear = eta * omega_true
-    nonlinear = analytic - float(np.mean(eta * rates))
+    nonlinear = analytic - linear
     drift = measured / eta - omega_true
     iv = win[win > 0]                       # intervals (t[i-1], t[i]] ending in the window
     dt = data.t[iv] - data.t[iv - 1]
@@ -316,7 +326,8 @@ def segment_stats(data: BagData, seg: Segment, win: np.ndarray, model, true_ang:
         "drift_deg_h": drift * RAD_S_TO_DEG_H,
         "analytic_drift_rad_s": nonlinear / eta,
         "unexplained_drift_rad_s": (measured - analytic) / eta,
-        "scale_factor": (measured / eta) / omega_true if omega_true != 0.0 else None,
+        "scale_factor": ((measured / eta) / omega_true if abs(omega_true) > RATE_FLOOR
+                         else None),
         "rate_output_mean_rad_s": out_mean,
         "model_drift_mean_rad_s": float(np.mean(data.model_drift[win])),
         "angle_error_rad": float(err[b]),
@@ -373,6 +384,7 @@ def analyze(data: BagData, settle: float = SETTLE_FRACTION,
         "bag": str(data.path),
         "source": data.source,
         "samples": data.samples,
+        "start_stamp_ns": int(data.t0_ns),
         "duration_s": data.duration,
         "output_rate_hz": float(1.0 / np.median(dts)) if len(dts) else None,
         "max_interval_s": data.max_interval,
