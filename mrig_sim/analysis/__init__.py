@@ -1,1 +1,9 @@
-"""Analysis on top of the model: the paper's figures (:mod:`mrig_sim.analysis.figures`)."""
+"""Analysis on top of the model.
+
+* :mod:`.figures` -- the paper's figures reproduced with this model (``mrig-sim figures``);
+* :mod:`.bagdata` -- read a node or batch bag with ``rosbags`` into arrays;
+* :mod:`.analyze` -- segments, measured vs analytic precession (eq. 4.7), drift, angle error
+  (``mrig-sim analyze``); :mod:`.plots` -- its PNGs;
+* :mod:`.compare` -- bag-to-bag regression, sample-exact or statistical (``mrig-sim compare``);
+* :mod:`.references` -- the reference bags of ``test/data`` (``mrig-sim regen-references``).
+"""
