@@ -182,3 +182,22 @@ def test_demo_profile_config_is_valid():
     params = ParameterSet(values)
     assert params["rate_input.source"] == "profile"
     parse_profile(str(params["rate_input.profile"]))
+
+
+def test_reused_messages_are_byte_identical_to_fresh_ones():
+    from rclpy.serialization import serialize_message
+
+    from mrig_sim.node.messages import SampleMessages
+
+    buffers = SampleMessages()
+    core = GyroCore(ParameterSet({"noise.angle_random_walk": 1e-4, "frame_id": "a"}))
+    for k in range(5):
+        core.advance(0.01, 0.3 * k)
+        sample = core.sample()
+        params = core.params.updated({"frame_id": "ab"[k % 2]})
+        t_ns = 123_456_789_000 + k * 10_000_000
+        fresh = sample_messages(sample, core.state, params, t_ns)
+        reused = buffers.fill(sample, core.state, params, t_ns)
+        for key in fresh:
+            assert serialize_message(fresh[key]) == serialize_message(reused[key]), key
+            assert fresh[key] == reused[key]

@@ -29,6 +29,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
 from std_srvs.srv import Trigger
 
 from mrig_sim.params import (
@@ -48,9 +49,9 @@ from .inputs import ProfileRateInput, StepClock, TopicRateInput
 from .messages import (
     RATE_INPUT_TYPES,
     TOPICS,
+    SampleMessages,
     diagnostics_message,
     resonator_values,
-    sample_messages,
     worst_level,
 )
 from .parameters import coerce_overrides, declarations, schema_updates
@@ -58,6 +59,7 @@ from .rebuild import Rebuilder
 from .recorder import NodeRecorder
 
 _THROTTLE = 2.0  # s between repeated warnings of one kind
+_RESUBSCRIBE_DELAY = 0.05  # s between destroying the angular_rate subscription and a new one
 
 
 def _period(params) -> float:
@@ -93,6 +95,7 @@ class GyroNode(Node):
         self._rebuild_error = ""
         self._changes_applied = 0
         self._step_error = ""
+        self._callback_error = ""
         self._published = 0
         self._last_sample = None
         self._origin: float | None = None
@@ -101,6 +104,7 @@ class GyroNode(Node):
 
         clock = self.get_clock()
         self._steps = StepClock(float(params["time.max_jump"]), clock.now().nanoseconds)
+        self._messages = SampleMessages()
         self._pubs = {key: self.create_publisher(spec.msg_class, spec.name, spec.rclpy_qos())
                       for key, spec in TOPICS.items()}
         self._fqn = self.get_fully_qualified_name()
@@ -109,6 +113,8 @@ class GyroNode(Node):
         self._topic_input = TopicRateInput(float(params["rate_input.timeout"]),
                                            float(params["rate_input.max_rate"]))
         self._profile_input = None
+        self._want_input = None
+        self._input_retry_at = 0.0
         self._setup_input(params)
         self.create_service(Trigger, "~/reset", self._on_reset)
 
@@ -119,8 +125,8 @@ class GyroNode(Node):
         self._pre_reject: str | None = None
         self.add_pre_set_parameters_callback(self._pre_set_parameters)
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self._step_timer = self.create_timer(_period(params), self._on_step)
-        self._diag_timer = self.create_timer(1.0, self._on_diagnostics,
+        self._step_timer = self.create_timer(_period(params), self._guarded(self._on_step))
+        self._diag_timer = self.create_timer(1.0, self._guarded(self._on_diagnostics),
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
             f"mrig_gyro up: {params['publish_rate']:g} Hz on {self._pubs['imu'].topic_name}, "
@@ -128,6 +134,17 @@ class GyroNode(Node):
             + (f" ({self._sub.topic_name}, {params['rate_input.type']})" if self._sub else
                f" ({params['rate_input.profile']})")
             + (f", recording to {self._recorder.path}" if self._recorder else ""))
+
+    def _guarded(self, callback):
+        """Run ``callback``; an unexpected exception is logged and reported in /diagnostics
+        (ERROR) instead of ending the node."""
+        def run():
+            try:
+                callback()
+            except Exception as exc:  # noqa: BLE001
+                self._callback_error = f"{callback.__name__} failed: {type(exc).__name__}: {exc}"
+                self.get_logger().error(self._callback_error, throttle_duration_sec=_THROTTLE)
+        return run
 
     # -- accessors (tests, tools) ------------------------------------------------------------
     @property
@@ -140,25 +157,40 @@ class GyroNode(Node):
 
     # -- input -------------------------------------------------------------------------------
     def _setup_input(self, params) -> None:
-        """(Re)create the rate source for ``params`` (subscription only in topic mode)."""
+        """(Re)configure the rate source for ``params`` (subscription only in topic mode)."""
         self._topic_input.timeout = float(params["rate_input.timeout"])
         self._topic_input.max_rate = float(params["rate_input.max_rate"])
         if params["rate_input.source"] == "profile":
             profile = parse_profile(str(params["rate_input.profile"]), duration=None)
             self._profile_input = ProfileRateInput(profile, self._origin)
-            if self._sub is not None:
-                self.destroy_subscription(self._sub)
-                self._sub, self._input_type = None, None
-            return
-        self._profile_input = None
-        kind = RATE_INPUT_TYPES[str(params["rate_input.type"])]
-        if self._sub is not None and self._input_type is kind:
-            return
-        if self._sub is not None:
+            self._want_input = None
+        else:
+            self._profile_input = None
+            self._want_input = RATE_INPUT_TYPES[str(params["rate_input.type"])]
+        if self._sub is not None and self._input_type is not self._want_input:
             self.destroy_subscription(self._sub)
+            self._sub, self._input_type = None, None
+            # created a little later, once the executor has let go of the old one
+            self._input_retry_at = time.monotonic() + _RESUBSCRIBE_DELAY
+            return
+        self._ensure_input()
+
+    def _ensure_input(self) -> None:
+        """Create the wanted subscription if it is missing. A destroyed subscription of another
+        type on the same topic may linger until the executor lets go of it (DDS refuses two
+        types on one topic name in a participant): then this is retried at the next step."""
+        kind = self._want_input
+        if kind is None or self._sub is not None or time.monotonic() < self._input_retry_at:
+            return
+        try:
+            self._sub = self.create_subscription(kind.spec.msg_class, kind.spec.name,
+                                                 self._on_rate, kind.spec.rclpy_qos())
+        except Exception as exc:  # noqa: BLE001  (rclpy raises RCLError; retried next step)
+            self.get_logger().info(f"angular_rate subscription ({kind.key}) not ready yet: "
+                                   f"{exc}; retrying", throttle_duration_sec=_THROTTLE)
+            self._input_retry_at = time.monotonic() + _RESUBSCRIBE_DELAY
+            return
         self._input_type = kind
-        self._sub = self.create_subscription(kind.spec.msg_class, kind.spec.name, self._on_rate,
-                                             kind.spec.rclpy_qos())
         if getattr(self, "_recorder", None) is not None:
             self._recorder.set_input(self._sub.topic_name, kind.spec)
 
@@ -179,6 +211,8 @@ class GyroNode(Node):
         if tick is None:
             return                      # clock did not move (paused sim time)
         self._apply_pending()
+        if self._sub is None and self._want_input is not None:
+            self._ensure_input()
         if self._origin is None:
             self._origin = tick.t1
             self._topic_input.origin = tick.t1
@@ -202,12 +236,21 @@ class GyroNode(Node):
                 self.get_logger().error(self._step_error, throttle_duration_sec=_THROTTLE)
         sample = core.sample()
         self._last_sample = sample
-        msgs = sample_messages(sample, core.state, core.params, now_ns)
+        msgs = self._messages.fill(sample, core.state, core.params, now_ns)
         rec = self._recorder
         for key, msg in msgs.items():
-            self._pubs[key].publish(msg)
-            if rec is not None:
-                rec.write(key, msg, now_ns)
+            pub = self._pubs[key]
+            # nobody listening: skip the DDS send (recording is unaffected)
+            send = key == "imu" or pub.get_subscription_count() > 0
+            if rec is None:
+                if send:
+                    pub.publish(msg)
+            else:
+                # serialise once: the same CDR goes to DDS (publish_raw) and into the bag
+                data = serialize_message(msg)
+                if send:
+                    pub.publish(data)
+                rec.write_serialized(key, data, now_ns)
         self._published += 1
 
     # -- parameters --------------------------------------------------------------------------
@@ -352,6 +395,7 @@ class GyroNode(Node):
     def _on_reset(self, request, response):
         self._core.reset()
         self._step_error = ""
+        self._callback_error = ""
         response.success = True
         response.message = ("standing wave re-initialised (initial.amplitude, "
                             "initial.pattern_angle), angle estimate zeroed")
@@ -381,7 +425,7 @@ class GyroNode(Node):
             messages.append(f"{dropped - self._dropped_reported} angular_rate messages dropped "
                             f"(non-finite or |z| > {self._topic_input.max_rate:g} rad/s)")
             self._dropped_reported = dropped
-        for err in (self._rebuild_error, self._step_error):
+        for err in (self._rebuild_error, self._step_error, self._callback_error):
             if err:
                 levels.append("ERROR")
                 messages.append(err)

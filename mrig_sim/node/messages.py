@@ -157,7 +157,10 @@ def stamp(t_ns: int) -> Time:
 def finite(value: float, fallback: float = 0.0) -> float:
     """``value`` as a float if finite, else ``fallback``."""
     value = float(value)
-    return value if math.isfinite(value) else fallback
+    return value if _isfinite(value) else fallback
+
+
+_isfinite = math.isfinite
 
 
 def _variance(value: float, fallback: float) -> float:
@@ -171,73 +174,132 @@ def yaw_quaternion(yaw: float) -> tuple[float, float, float, float]:
     return 0.0, 0.0, math.sin(half), math.cos(half)
 
 
-def _header(msg, t_ns: int, frame_id: str):
-    msg.header.stamp = stamp(t_ns)
-    msg.header.frame_id = frame_id
+def _set_header(msg, t_ns: int, frame_id: str):
+    t_ns = max(0, int(t_ns))
+    st = msg.header.stamp
+    st.sec, st.nanosec = divmod(t_ns, 1_000_000_000)
+    if msg.header.frame_id != frame_id:
+        msg.header.frame_id = frame_id
     return msg
 
 
-def _vector3(t_ns: int, frame_id: str, x: float, y: float, z: float) -> Vector3Stamped:
-    msg = _header(Vector3Stamped(), t_ns, frame_id)
-    msg.vector.x, msg.vector.y, msg.vector.z = finite(x), finite(y), finite(z)
+def _set_vector3(msg, t_ns: int, frame_id: str, x: float, y: float, z: float):
+    _set_header(msg, t_ns, frame_id)
+    v = msg.vector
+    v.x, v.y, v.z = finite(x), finite(y), finite(z)
     return msg
 
 
 # -- published messages ----------------------------------------------------------------------
-def imu_message(sample, params: Mapping[str, object], t_ns: int) -> Imu:
+# Each ``fill_*`` function writes every variable field of an existing message in place (the
+# node reuses one message per topic: constructing rclpy messages costs ~10x more than filling
+# them); the ``*_message`` functions fill a new one. Both give the same field values, hence
+# byte-identical CDR.
+def fill_imu(msg: Imu, sample, params: Mapping[str, object], t_ns: int) -> Imu:
     """The REP 145 Imu of ``sample`` (see the module docstring for every field)."""
     reading = sample.reading
     unmeasured = float(params["imu.unmeasured_axis_variance"])
     override = float(params["imu.angular_velocity_variance"])
     rate_var = override if override > 0.0 else _variance(sample.rate_variance, unmeasured)
     angle_var = _variance(sample.angle_variance, unmeasured)
-    msg = _header(Imu(), t_ns, str(params["frame_id"]))
-    q = yaw_quaternion(reading.estimated_angle)
-    msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w = q
-    msg.orientation_covariance = [unmeasured, 0.0, 0.0, 0.0, unmeasured, 0.0, 0.0, 0.0, angle_var]
-    msg.angular_velocity.z = finite(reading.estimated_rate)
-    msg.angular_velocity_covariance = [unmeasured, 0.0, 0.0, 0.0, unmeasured, 0.0, 0.0, 0.0,
-                                       rate_var]
+    _set_header(msg, t_ns, str(params["frame_id"]))
+    o = msg.orientation
+    o.x, o.y, o.z, o.w = yaw_quaternion(reading.estimated_angle)
+    oc = msg.orientation_covariance
+    oc[0], oc[4], oc[8] = unmeasured, unmeasured, angle_var
+    av = msg.angular_velocity
+    av.x, av.y, av.z = 0.0, 0.0, finite(reading.estimated_rate)
+    ac = msg.angular_velocity_covariance
+    ac[0], ac[4], ac[8] = unmeasured, unmeasured, rate_var
     msg.linear_acceleration_covariance[0] = -1.0
     return msg
 
 
-def orbit_message(sample, frame_id: str, t_ns: int) -> Vector3Stamped:
+def fill_orbit(msg: Vector3Stamped, sample, frame_id: str, t_ns: int) -> Vector3Stamped:
     """``resonator/orbit``: (r, q, E)."""
     r = sample.reading
-    return _vector3(t_ns, frame_id, r.major, r.quadrature, r.energy)
+    return _set_vector3(msg, t_ns, frame_id, r.major, r.quadrature, r.energy)
+
+
+def fill_pattern(msg: Vector3Stamped, sample, frame_id: str, t_ns: int) -> Vector3Stamped:
+    """``resonator/pattern``: (theta, theta / n, K = r q)."""
+    r = sample.reading
+    return _set_vector3(msg, t_ns, frame_id, r.modal_angle, r.physical_angle, r.momentum)
+
+
+def fill_rate(msg: Vector3Stamped, sample, frame_id: str, t_ns: int) -> Vector3Stamped:
+    """``resonator/rate``: (true rate, noise-free rate output, drift)."""
+    return _set_vector3(msg, t_ns, frame_id, sample.true_rate, sample.ideal_rate, sample.drift)
+
+
+def fill_amplitudes(msg: QuaternionStamped, state: Iterable[float], frame_id: str,
+                    t_ns: int) -> QuaternionStamped:
+    """``resonator/amplitudes``: slow amplitudes (a, m, b, n) as (x, y, z, w)."""
+    a, m, b, n = (finite(v) for v in state)
+    _set_header(msg, t_ns, frame_id)
+    q = msg.quaternion
+    q.x, q.y, q.z, q.w = a, m, b, n
+    return msg
+
+
+def imu_message(sample, params: Mapping[str, object], t_ns: int) -> Imu:
+    return fill_imu(Imu(), sample, params, t_ns)
+
+
+def orbit_message(sample, frame_id: str, t_ns: int) -> Vector3Stamped:
+    return fill_orbit(Vector3Stamped(), sample, frame_id, t_ns)
 
 
 def pattern_message(sample, frame_id: str, t_ns: int) -> Vector3Stamped:
-    """``resonator/pattern``: (theta, theta / n, K = r q)."""
-    r = sample.reading
-    return _vector3(t_ns, frame_id, r.modal_angle, r.physical_angle, r.momentum)
+    return fill_pattern(Vector3Stamped(), sample, frame_id, t_ns)
 
 
 def rate_message(sample, frame_id: str, t_ns: int) -> Vector3Stamped:
-    """``resonator/rate``: (true rate, noise-free rate output, drift)."""
-    return _vector3(t_ns, frame_id, sample.true_rate, sample.ideal_rate, sample.drift)
+    return fill_rate(Vector3Stamped(), sample, frame_id, t_ns)
 
 
 def amplitudes_message(state: Iterable[float], frame_id: str, t_ns: int) -> QuaternionStamped:
-    """``resonator/amplitudes``: slow amplitudes (a, m, b, n) as (x, y, z, w)."""
-    a, m, b, n = (finite(v) for v in state)
-    msg = _header(QuaternionStamped(), t_ns, frame_id)
-    msg.quaternion.x, msg.quaternion.y, msg.quaternion.z, msg.quaternion.w = a, m, b, n
-    return msg
+    return fill_amplitudes(QuaternionStamped(), state, frame_id, t_ns)
+
+
+class SampleMessages:
+    """One reusable message per per-step topic (keys of :data:`TOPICS` but ``diagnostics``).
+
+    :meth:`fill` rewrites them in place and returns the dict; publish or serialise them before
+    the next call. The messages equal those of :func:`sample_messages` field by field (the
+    same ``fill_*`` functions; the parameter lookups are cached per parameter set).
+    """
+
+    def __init__(self) -> None:
+        self.messages = {"imu": Imu(), "orbit": Vector3Stamped(), "pattern": Vector3Stamped(),
+                         "rate": Vector3Stamped(), "amplitudes": QuaternionStamped()}
+        self._params = None
+        self._imu_params: dict[str, object] = {}
+        self._frame_id = ""
+
+    def fill(self, sample, state: Iterable[float], params: Mapping[str, object],
+             t_ns: int) -> dict[str, object]:
+        m = self.messages
+        if params is not self._params:
+            self._params = params
+            self._frame_id = str(params["frame_id"])
+            self._imu_params = {k: params[k] for k in _IMU_PARAMS}
+        frame_id = self._frame_id
+        fill_imu(m["imu"], sample, self._imu_params, t_ns)
+        fill_orbit(m["orbit"], sample, frame_id, t_ns)
+        fill_pattern(m["pattern"], sample, frame_id, t_ns)
+        fill_rate(m["rate"], sample, frame_id, t_ns)
+        fill_amplitudes(m["amplitudes"], state, frame_id, t_ns)
+        return m
+
+
+_IMU_PARAMS = ("frame_id", "imu.unmeasured_axis_variance", "imu.angular_velocity_variance")
 
 
 def sample_messages(sample, state: Iterable[float], params: Mapping[str, object],
                     t_ns: int) -> dict[str, object]:
-    """Every per-step message, keyed like :data:`TOPICS` (all but ``diagnostics``)."""
-    frame_id = str(params["frame_id"])
-    return {
-        "imu": imu_message(sample, params, t_ns),
-        "orbit": orbit_message(sample, frame_id, t_ns),
-        "pattern": pattern_message(sample, frame_id, t_ns),
-        "rate": rate_message(sample, frame_id, t_ns),
-        "amplitudes": amplitudes_message(state, frame_id, t_ns),
-    }
+    """Every per-step message (new objects), keyed like :data:`TOPICS` (all but diagnostics)."""
+    return SampleMessages().fill(sample, state, params, t_ns)
 
 
 def worst_level(*levels: str) -> str:

@@ -79,6 +79,11 @@ class NodeRecorder:
         self.writer.write(self.names[key], msg, t_ns)
         self.counts[key] = self.counts.get(key, 0) + 1
 
+    def write_serialized(self, key: str, data: bytes, t_ns: int) -> None:
+        """CDR bytes of ``key``'s type (from ``rclpy.serialization.serialize_message``)."""
+        self.writer.write_serialized(self.names[key], data, t_ns)
+        self.counts[key] = self.counts.get(key, 0) + 1
+
     def write_input(self, msg, t_ns: int) -> None:
         if self.input_topic is not None:
             self.writer.write(self.input_topic, msg, t_ns)

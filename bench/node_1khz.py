@@ -1,0 +1,130 @@
+"""Benchmark: the mrig_gyro node at publish_rate 1000 Hz, seen from another process.
+
+    tools/netns_run.sh .venv/bin/python bench/node_1khz.py [--rate 1000] [--seconds 10]
+
+Starts the node (``python -m mrig_sim.node``) in a subprocess, subscribes to ``imu`` (reliable)
+and ``/diagnostics`` from this process for ``--seconds``, and prints:
+
+* CPU of the node process in % of one core (utime + stime from /proc/<pid>/stat over the window);
+* Imu intervals (mean / std / max), from the header stamps (the node's timer) and from the
+  receive times here (end to end);
+* loss: received vs expected (rate x window) and vs the count the node itself reports
+  (``imu published`` in two /diagnostics statuses: messages stamped between them);
+* ratios against the targets (25 % of a core, zero loss, 1/rate interval). No pass/fail.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from mrig_sim.node.harness import (  # noqa: E402
+    NodeProcess,
+    Probe,
+    cpu_seconds,
+    require_netns,
+    stamp_seconds,
+    write_params_file,
+)
+
+CPU_TARGET = 25.0   # % of one core
+
+
+def _stamp_ns(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rate", type=float, default=1000.0, help="publish_rate [Hz]")
+    ap.add_argument("--seconds", type=float, default=10.0, help="measurement window [s]")
+    ap.add_argument("--warmup", type=float, default=2.0, help="seconds before measuring")
+    ap.add_argument("--record", action="store_true", help="also record a bag (recording.*)")
+    ap.add_argument("--executor", choices=("events", "single"), default="events",
+                    help="the node's executor (mrig_gyro_node --executor)")
+    ap.add_argument("--state", action="store_true",
+                    help="also subscribe to the four resonator/* topics")
+    args = ap.parse_args(argv)
+    require_netns()
+
+    with tempfile.TemporaryDirectory(prefix="mrig_bench_") as tmp:
+        values = {"publish_rate": args.rate, "rate_input.source": "profile",
+                  "rate_input.profile": "sine:0.5,0.2", "recording.enabled": args.record,
+                  "recording.path": str(Path(tmp) / "bag")}
+        params = write_params_file(Path(tmp) / "params.yaml", values)
+        topics = ["imu", "diagnostics"]
+        if args.state:
+            topics += ["orbit", "pattern", "rate", "amplitudes"]
+        probe = Probe(topics=topics, depth=20000)
+        proc = NodeProcess(params, cwd=tmp, env={"MRIG_GYRO_EXECUTOR": args.executor})
+        try:
+            if not probe.wait_until(lambda: len(probe.messages["imu"]) > 0, 30.0):
+                print(proc.output(), file=sys.stderr)
+                print("bench: the node did not publish", file=sys.stderr)
+                return 1
+            time.sleep(args.warmup)
+            n0, d0 = len(probe.messages["imu"]), len(probe.messages["diagnostics"])
+            c0, w0 = cpu_seconds(proc.pid), time.monotonic()
+            time.sleep(args.seconds)
+            c1, w1 = cpu_seconds(proc.pid), time.monotonic()
+            n1 = len(probe.messages["imu"])
+            time.sleep(0.2)
+            imus = probe.messages["imu"][n0:n1]
+            diags = [m for _, m in probe.messages["diagnostics"][d0:]]
+            all_imu = [m for _, m in probe.messages["imu"]]
+        finally:
+            proc.stop()
+            probe.close()
+
+    window = w1 - w0
+    cpu_pct = 100.0 * (c1 - c0) / window
+    recv = np.array([t for t, _ in imus])
+    stamps = np.array([stamp_seconds(m) for _, m in imus])
+    period = 1.0 / args.rate
+    d_stamp, d_recv = np.diff(stamps), np.diff(recv)
+    expected = window * args.rate
+    received = len(imus)
+
+    # node-reported count between two diagnostics inside the run
+    reported = seen = None
+    counts = []
+    for d in diags:
+        kv = {k.key: k.value for k in d.status[0].values}
+        if "imu published" in kv:
+            counts.append((_stamp_ns(d), int(kv["imu published"])))
+    if len(counts) >= 2:
+        (s_a, n_a), (s_b, n_b) = counts[0], counts[-1]
+        reported = n_b - n_a
+        seen = sum(1 for m in all_imu if s_a < _stamp_ns(m) <= s_b)
+
+    print(f"mrig_gyro at publish_rate {args.rate:g} Hz, window {window:.2f} s, "
+          f"{args.executor} executor, subscribed: {', '.join(topics)}"
+          f"{', recording' if args.record else ''} "
+          f"({os.cpu_count()} CPUs; load {os.getloadavg()[0]:.2f})")
+    print(f"  node CPU            {cpu_pct:6.1f} % of one core   "
+          f"(ratio to {CPU_TARGET:g} % target: {cpu_pct / CPU_TARGET:.2f})")
+    for label, d in (("stamp intervals", d_stamp), ("receive intervals", d_recv)):
+        print(f"  {label:18s}  mean {d.mean() * 1e3:7.3f} ms  std {d.std() * 1e3:6.3f} ms  "
+              f"max {d.max() * 1e3:7.3f} ms  (max / period {d.max() / period:.2f}; "
+              f"> 3 periods: {int(np.sum(d > 3 * period))})")
+    print(f"  received            {received} of {expected:.0f} expected "
+          f"(ratio {received / expected:.4f})")
+    if reported is not None:
+        print(f"  vs node's count     {seen} received of {reported} published between two "
+              f"diagnostics (ratio {seen / reported:.4f}, lost {reported - seen})")
+    else:
+        print("  vs node's count     (fewer than two diagnostics received)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
