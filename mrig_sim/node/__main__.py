@@ -2,8 +2,6 @@
 
 import sys
 
-# Guarded: the model-rebuild worker process (multiprocessing "spawn") re-imports the main
-# module under another name, and must not start a second node.
 if __name__ == "__main__":
     from .main import main
 

@@ -23,7 +23,6 @@ Service ``~/reset`` (std_srvs/Trigger): re-initialise the standing wave and zero
 from __future__ import annotations
 
 import time
-from concurrent.futures.process import BrokenProcessPool
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -55,7 +54,7 @@ from .messages import (
     worst_level,
 )
 from .parameters import coerce_overrides, declarations, schema_updates
-from .rebuild import Rebuilder
+from .rebuild import Rebuilder, RebuildWorkerError
 from .recorder import NodeRecorder
 
 _THROTTLE = 2.0  # s between repeated warnings of one kind
@@ -344,7 +343,7 @@ class GyroNode(Node):
             self._rebuild = None
             try:
                 model = future.result()
-            except BrokenProcessPool:
+            except RebuildWorkerError:
                 self.get_logger().warning("model rebuild worker process died; using a thread")
                 self._rebuilder.fall_back()
                 self._rebuild = (params, self._rebuilder.submit(self._core.model, params),
