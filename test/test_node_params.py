@@ -166,3 +166,47 @@ def test_geometry_change_does_not_stall_publication(tmp_path):
     assert gaps.max() <= 3 * period, gaps.max()
     assert len(imus) >= 0.9 * elapsed * rate
     assert all(math.isfinite(m.angular_velocity.z) for m in imus)
+
+
+def test_namespace_and_remapping(tmp_path):
+    """Namespaced and remapped like any ROS node. With a namespace the params file needs a key
+    that matches the namespaced name (here ``/**``): rcl ignores a plain ``mrig_gyro:`` then."""
+    from sensor_msgs.msg import Imu
+
+    from mrig_sim.node.harness import NodeProcess, Probe, write_params_file
+
+    params = write_params_file(tmp_path / "ns.yaml", {"publish_rate": 50.0,
+                                                      "frame_id": "ns_frame"}, node_name="/**")
+    with Probe(target="/robot1/mrig_gyro", topics=("diagnostics",)) as probe:
+        got = []
+        probe.node.create_subscription(Imu, "/robot1/imu/data_raw", got.append, 10)
+        proc = NodeProcess(params, ["-r", "__ns:=/robot1", "-r", "imu:=imu/data_raw"])
+        try:
+            assert probe.wait_until(lambda: len(got) > 0, 20.0), proc.output()
+            assert got[-1].header.frame_id == "ns_frame"
+            assert probe.get(["publish_rate"]) == [50.0]
+            assert probe.reset().success                       # /robot1/mrig_gyro/reset
+            names = dict(probe.node.get_topic_names_and_types())
+            assert "/robot1/resonator/orbit" in names and "/diagnostics" in names
+            assert "/robot1/angular_rate" in names
+        finally:
+            assert proc.stop() == 0
+
+
+@pytest.mark.parametrize("args, words", [
+    (["-p", "excitation.dc_voltage:=500.0"], ["excitation.dc_voltage", "[0, 200] V"]),
+    (["-p", "geometry.inner_radius:=0.0005"], ["geometry.inner_radius", "outer_radius"]),
+    (["-p", "rate_input.source:=profile", "-p", "rate_input.profile:=wobble"],
+     ["rate profile", "wobble"]),
+], ids=["range", "inner_above_outer", "profile"])
+def test_invalid_start_parameters_exit_2_with_one_line(tmp_path, args, words):
+    from mrig_sim.node.harness import NodeProcess
+
+    proc = NodeProcess(None, args)
+    rc = proc.proc.wait(timeout=30)
+    out = proc.output()
+    assert rc == 2, out
+    line = [ln for ln in out.splitlines() if ln.startswith("mrig_gyro_node: error: ")]
+    assert len(line) == 1 and "Traceback" not in out, out
+    for word in words:
+        assert word in line[0]

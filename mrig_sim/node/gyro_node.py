@@ -79,6 +79,9 @@ class GyroNode(Node):
             for name in unknown:
                 self.get_logger().warning(f"ignoring unknown parameter {name!r} (not in the "
                                           f"schema; 'mrig-sim params' lists the names)")
+            for name, param in overrides.items():      # our messages, before rclpy's checks
+                if name in SPECS_BY_NAME:
+                    validate_value(SPECS_BY_NAME[name], param.value)
         self.declare_parameters("", declarations())
         params = ParameterSet({s.name: self.get_parameter(s.name).value for s in ALL_SPECS})
         if params["rate_input.source"] == "profile":

@@ -33,6 +33,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     import os  # noqa: PLC0415
 
     import rclpy  # noqa: PLC0415
+    from rclpy.exceptions import ParameterException  # noqa: PLC0415
     from rclpy.executors import SingleThreadedExecutor  # noqa: PLC0415
     from rclpy.signals import SignalHandlerOptions  # noqa: PLC0415
     from rclpy.utilities import remove_ros_args  # noqa: PLC0415
@@ -63,7 +64,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         try:
             node = GyroNode()
-        except (ParameterError, ProfileError, RecordingError, OSError) as exc:
+        except (ParameterError, ProfileError, RecordingError, OSError,
+                ParameterException) as exc:
             print(f"mrig_gyro_node: error: {exc}", file=sys.stderr)
             return 2
         if options.executor == "events":

@@ -1,0 +1,94 @@
+"""GyroNode in this process (own rclpy context): paths that are hard to reach from outside."""
+
+from __future__ import annotations
+
+import os
+import time
+from concurrent.futures import Future
+
+import pytest
+
+pytestmark = pytest.mark.ros
+
+if os.environ.get("MRIG_SIM_NETNS") != "1":
+    pytest.fail("ROS tests must run inside tools/run_tests.sh (loopback-only network namespace, "
+                "MRIG_SIM_NETNS=1)", pytrace=False)
+
+import rclpy  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+
+import mrig_sim.node.gyro_node as gyro_node  # noqa: E402
+
+
+class FailingRebuilder:
+    """Stands in for the worker: every structure change fails to solve."""
+
+    kind = "test"
+
+    def submit(self, model, params):
+        future = Future()
+        future.set_exception(RuntimeError("eigenproblem did not converge (test)"))
+        return future
+
+    def fall_back(self):
+        pass
+
+    def shutdown(self):
+        pass
+
+
+@pytest.fixture
+def node(monkeypatch):
+    monkeypatch.setattr(gyro_node, "Rebuilder", FailingRebuilder)
+    context = rclpy.Context()
+    rclpy.init(context=context, args=["x", "--ros-args", "-p", "publish_rate:=100.0"])
+    n = gyro_node.GyroNode(context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(n)
+
+    def spin(seconds):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.01)
+
+    n.spin = spin
+    yield n
+    n.close()
+    executor.shutdown()
+    n.destroy_node()
+    context.try_shutdown()
+
+
+def test_failed_rebuild_keeps_running_and_reverts(node):
+    node.spin(0.2)
+    before = node.published_count
+    result = node.set_parameters([Parameter("geometry.outer_radius", value=430e-6)])[0]
+    assert result.successful                         # valid value: accepted ...
+    node.spin(0.3)
+    # ... but the re-solve failed: the node kept running and reverted the parameter
+    assert node.published_count > before + 10
+    assert node.get_parameter("geometry.outer_radius").value == pytest.approx(420e-6)
+    assert node.core.params["geometry.outer_radius"] == pytest.approx(420e-6)
+    level, message, values = node.diagnostic_status()
+    assert level == "ERROR" and "rebuild failed" in message
+    # a later tuning change still works
+    assert node.set_parameters([Parameter("excitation.dc_voltage", value=11.0)])[0].successful
+    node.spin(0.1)
+    assert node.core.params["excitation.dc_voltage"] == 11.0
+
+
+def test_callback_errors_are_reported_not_fatal(node, monkeypatch):
+    node.spin(0.1)
+
+    def broken(*args, **kwargs):
+        raise ValueError("boom")
+
+    monkeypatch.setattr(node._messages, "fill", broken)
+    node.spin(0.2)
+    level, message, _ = node.diagnostic_status()
+    assert level == "ERROR" and "boom" in message
+    monkeypatch.undo()
+    count = node.published_count
+    node.spin(0.2)
+    assert node.published_count > count
