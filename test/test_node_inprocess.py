@@ -39,10 +39,11 @@ class FailingRebuilder:
 
 
 @pytest.fixture
-def node(monkeypatch):
+def node(monkeypatch, request):
     monkeypatch.setattr(gyro_node, "Rebuilder", FailingRebuilder)
+    rate = getattr(request, "param", 100.0)
     context = rclpy.Context()
-    rclpy.init(context=context, args=["x", "--ros-args", "-p", "publish_rate:=100.0"])
+    rclpy.init(context=context, args=["x", "--ros-args", "-p", f"publish_rate:={rate}"])
     n = gyro_node.GyroNode(context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(n)
@@ -92,3 +93,12 @@ def test_callback_errors_are_reported_not_fatal(node, monkeypatch):
     count = node.published_count
     node.spin(0.2)
     assert node.published_count > count
+
+
+@pytest.mark.parametrize("node", [10.0], indirect=True)
+def test_slow_publish_rate_is_not_clamped(node):
+    """time.max_jump (0.1 s) below three periods (0.3 s at 10 Hz) does not clamp every tick."""
+    node.spin(0.65)
+    assert node.published_count >= 5
+    assert node._steps.clamped_count == 0
+    assert node.core.time == pytest.approx(0.1 * (node.published_count - 1), rel=0.2)

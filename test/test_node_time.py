@@ -47,7 +47,8 @@ def test_sim_time_follows_clock_pauses_and_clamps(tmp_path):
                 time.sleep(step_ns / 1e9)
 
         # before /clock runs the node does not step or publish Imu
-        time.sleep(1.0)
+        assert probe.wait_until(lambda: clock_pub.get_subscription_count() > 0, 20.0)
+        time.sleep(0.3)
         assert probe.messages["imu"] == [], "published without /clock"
         assert probe.wait_until(lambda: clock_pub.get_subscription_count() > 0, 10.0)
         tick(1.0)

@@ -4,7 +4,9 @@ One timer on the node clock (``publish_rate`` Hz) does, per tick: apply accepted
 changes (a structure change is prepared in a worker process, :mod:`.rebuild`, and swapped in
 at the first tick after it is ready; other changes are applied inline, ~1-4 ms), turn
 the clock advance into an integration interval (:class:`~mrig_sim.node.inputs.StepClock`:
-nothing while /clock is paused, a jump clamped to ``time.max_jump``), integrate the true rate
+nothing while /clock is paused, a jump clamped to ``time.max_jump`` -- but never to less than
+three publish periods, so that a slow ``publish_rate`` is not clamped on every tick), integrate
+the true rate
 over it piecewise (messages take effect at their arrival time), sample the sensor and publish
 (and record) the messages built by :mod:`mrig_sim.node.messages`. A 1 Hz timer on the steady
 clock publishes ``/diagnostics`` (also while sim time is paused) and flushes the bag.
@@ -65,6 +67,14 @@ def _period(params) -> float:
     return 1.0 / float(params["publish_rate"])
 
 
+#: a clock step is clamped to max(time.max_jump, this many publish periods)
+MIN_JUMP_PERIODS = 3.0
+
+
+def _max_jump(params) -> float:
+    return max(float(params["time.max_jump"]), MIN_JUMP_PERIODS * _period(params))
+
+
 class GyroNode(Node):
     """The ``mrig_gyro`` node (see the module docstring). Raises ParameterError / ProfileError
     from the constructor when the start parameters are invalid."""
@@ -105,7 +115,7 @@ class GyroNode(Node):
         self._closed = False
 
         clock = self.get_clock()
-        self._steps = StepClock(float(params["time.max_jump"]), clock.now().nanoseconds)
+        self._steps = StepClock(_max_jump(params), clock.now().nanoseconds)
         self._messages = SampleMessages()
         self._pubs = {key: self.create_publisher(spec.msg_class, spec.name, spec.rclpy_qos())
                       for key, spec in TOPICS.items()}
@@ -222,8 +232,8 @@ class GyroNode(Node):
                 self._profile_input.origin = tick.t1
         if tick.clamped > 0.0:
             self.get_logger().warning(
-                f"clock jumped {tick.clamped + tick.dt:.3f} s; integrating only "
-                f"time.max_jump = {tick.dt:g} s", throttle_duration_sec=_THROTTLE)
+                f"clock jumped {tick.clamped + tick.dt:.3f} s; integrating only the last "
+                f"{tick.dt:g} s (time.max_jump)", throttle_duration_sec=_THROTTLE)
         elif tick.backwards > 0.0:
             self.get_logger().warning(f"clock went back {tick.backwards:.3f} s; re-anchored",
                                       throttle_duration_sec=_THROTTLE)
@@ -377,8 +387,8 @@ class GyroNode(Node):
         changed = old.changed_names(new)
         if "publish_rate" in changed:
             self._step_timer.timer_period_ns = int(round(_period(new) * 1e9))
-        if "time.max_jump" in changed:
-            self._steps.max_jump = float(new["time.max_jump"])
+        if changed & {"time.max_jump", "publish_rate"}:
+            self._steps.max_jump = _max_jump(new)
         if changed & {"rate_input.source", "rate_input.type", "rate_input.profile",
                       "rate_input.timeout", "rate_input.max_rate"}:
             self._setup_input(new)
@@ -446,6 +456,7 @@ class GyroNode(Node):
             ("imu published", self._published),
             ("publish rate [Hz]", float(params["publish_rate"])),
             ("clamped time jumps", self._steps.clamped_count),
+            ("effective max jump [s]", float(self._steps.max_jump)),
             ("clamped time [s]", float(self._steps.clamped_total)),
             ("parameter changes applied", self._changes_applied),
             ("model rebuilds", self._rebuilds),
