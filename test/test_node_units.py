@@ -91,6 +91,20 @@ def test_step_clock_pause_jump_and_backwards():
     assert clock.tick(7_005_000_000).dt == pytest.approx(0.005)
 
 
+def test_wall_clock_stalls_are_integrated_sim_time_jumps_clamped():
+    """An overloaded process on the wall clock really missed that much rotation: integrate it
+    (only a > 10 s stall, a suspend, is clamped); a /clock jump is clamped to time.max_jump."""
+    from mrig_sim.node.gyro_node import WALL_CLOCK_MAX_JUMP, _max_jump
+
+    params = ParameterSet({"time.max_jump": 0.1, "publish_rate": 200.0})
+    assert _max_jump(params, sim_time=True) == pytest.approx(0.1)
+    assert _max_jump(params, sim_time=False) == WALL_CLOCK_MAX_JUMP == 10.0
+    clock = StepClock(_max_jump(params, sim_time=False))
+    clock.tick(0)
+    stall = clock.tick(724_000_000)                       # a 0.724 s stall
+    assert stall.dt == pytest.approx(0.724) and stall.clamped == 0.0
+
+
 def test_messages_from_a_sample_follow_rep145():
     params = ParameterSet({"noise.angle_random_walk": 1e-4})
     core = GyroCore(params)

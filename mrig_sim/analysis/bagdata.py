@@ -97,11 +97,16 @@ class BagData:
 
     @property
     def max_jump(self) -> float:
-        """The node's ``time.max_jump`` [s] (a longer clock step is integrated only that far)."""
-        try:
-            return float(self.parameters.get("time.max_jump", 0.1))
-        except (TypeError, ValueError):
-            return 0.1
+        """The longest clock step [s] the node integrated in full: the ``effective max jump``
+        its diagnostics report (max(time.max_jump, 3 publish periods) on sim time, at least
+        10 s on the wall clock); ``time.max_jump`` for a bag without that key."""
+        for raw in (self.diagnostic_values.get("effective max jump [s]"),
+                    self.parameters.get("time.max_jump", 0.1)):
+            try:
+                return float(raw)
+            except (TypeError, ValueError):
+                continue
+        return 0.1
 
     def clamped(self) -> np.ndarray:
         """Indices k of sample intervals (t[k-1], t[k]] longer than ``time.max_jump``: on the

@@ -4,10 +4,10 @@ One timer on the node clock (``publish_rate`` Hz) does, per tick: apply accepted
 changes (a structure change is prepared in a worker process, :mod:`.rebuild`, and swapped in
 at the first tick after it is ready; other changes are applied inline, ~1-4 ms), turn
 the clock advance into an integration interval (:class:`~mrig_sim.node.inputs.StepClock`:
-nothing while /clock is paused, a jump clamped to ``time.max_jump`` -- but never to less than
-three publish periods, so that a slow ``publish_rate`` is not clamped on every tick), integrate
-the true rate
-over it piecewise (messages take effect at their arrival time), sample the sensor and publish
+nothing while /clock is paused, a sim-time jump clamped to ``time.max_jump`` -- but never to
+less than three publish periods, so that a slow ``publish_rate`` is not clamped on every tick;
+on the wall clock only stalls longer than 10 s are clamped), integrate the true rate over it
+piecewise (messages take effect at their arrival time), sample the sensor and publish
 (and record) the messages built by :mod:`mrig_sim.node.messages`. A 1 Hz timer on the steady
 clock publishes ``/diagnostics`` (also while sim time is paused) and flushes the bag.
 
@@ -71,8 +71,14 @@ def _period(params) -> float:
 MIN_JUMP_PERIODS = 3.0
 
 
-def _max_jump(params) -> float:
-    return max(float(params["time.max_jump"]), MIN_JUMP_PERIODS * _period(params))
+#: on the wall clock only a stall longer than this is clamped (a suspended machine); shorter
+#: stalls of an overloaded process are integrated in full, since the body really turned
+WALL_CLOCK_MAX_JUMP = 10.0
+
+
+def _max_jump(params, sim_time: bool = True) -> float:
+    limit = max(float(params["time.max_jump"]), MIN_JUMP_PERIODS * _period(params))
+    return limit if sim_time else max(limit, WALL_CLOCK_MAX_JUMP)
 
 
 class GyroNode(Node):
@@ -115,7 +121,7 @@ class GyroNode(Node):
         self._closed = False
 
         clock = self.get_clock()
-        self._steps = StepClock(_max_jump(params), clock.now().nanoseconds)
+        self._steps = StepClock(_max_jump(params, self._sim_time()), clock.now().nanoseconds)
         self._messages = SampleMessages()
         self._pubs = {key: self.create_publisher(spec.msg_class, spec.name, spec.rclpy_qos())
                       for key, spec in TOPICS.items()}
@@ -388,7 +394,7 @@ class GyroNode(Node):
         if "publish_rate" in changed:
             self._step_timer.timer_period_ns = int(round(_period(new) * 1e9))
         if changed & {"time.max_jump", "publish_rate"}:
-            self._steps.max_jump = _max_jump(new)
+            self._steps.max_jump = _max_jump(new, self._sim_time())
         if changed & {"rate_input.source", "rate_input.type", "rate_input.profile",
                       "rate_input.timeout", "rate_input.max_rate"}:
             self._setup_input(new)
@@ -467,7 +473,11 @@ class GyroNode(Node):
         ]
         return level, message, values
 
+    def _sim_time(self) -> bool:
+        return bool(self.get_parameter("use_sim_time").value)
+
     def _on_diagnostics(self) -> None:
+        self._steps.max_jump = _max_jump(self._applied, self._sim_time())   # use_sim_time toggles
         level, message, values = self.diagnostic_status()
         now_ns = self.get_clock().now().nanoseconds
         msg = diagnostics_message(now_ns, level, message, values)

@@ -163,8 +163,9 @@ NODE_SPECS: tuple[ParameterSpec, ...] = (
        "variance reported for the unmeasured x/y angular velocity and roll/pitch", 0.0, 1e12,
        lo_ex=True, group="node"),
     _f("time.max_jump", 0.1, "s",
-       "largest clock step integrated at once; a larger jump (sim time) is clamped with a "
-       "warning", 1e-4, 10.0, group="node"),
+       "largest sim-time (/clock) step integrated at once; a larger jump is clamped with a "
+       "warning (never below 3 publish periods; on the wall clock only stalls > 10 s are "
+       "clamped)", 1e-4, 10.0, group="node"),
     ParameterSpec("recording.enabled", "bool", False, "",
                   "record a rosbag2 (MCAP) bag of everything the node publishes", group="node"),
     ParameterSpec("recording.path", "str", "", "",
