@@ -1,6 +1,6 @@
 """``mrig-sim analyze``, ``compare``, ``regen-references``, ``demo`` and ``simulate --out``.
 
-Registered through the :data:`mrig_sim.cli.commands._EXTRA` hook.  Exit statuses: 0 success;
+Registered by :func:`mrig_sim.cli.main.build_parser` (``register``).  Exit statuses: 0 success;
 1 a ``--tolerance`` exceeded (analyze) or a regression (compare); 2 an expected error (one
 line ``mrig-sim: error: ...``: missing or truncated bag, a bag without the gyro's topics or
 from another tool, bad arguments).
@@ -326,4 +326,3 @@ def register(sub: argparse._SubParsersAction, add_parameter_options) -> None:
     p.set_defaults(func=cmd_demo)
 
 
-commands._EXTRA.append(register)

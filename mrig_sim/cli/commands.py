@@ -227,14 +227,3 @@ def _progress_bar(duration: float, quiet: bool) -> _Progress | None:
     if quiet or not sys.stderr.isatty() or duration < 2.0:
         return None
     return _Progress(duration)
-
-
-def add_more(sub: argparse._SubParsersAction, add_parameter_options) -> None:
-    """Hook for subcommands defined in other modules (figures, analysis, demo)."""
-    for register in _EXTRA:
-        register(sub, add_parameter_options)
-
-
-_EXTRA: list = []
-from . import figures_command  # noqa: E402, F401  (registers `mrig-sim figures`)
-from . import analysis_commands  # noqa: E402, F401  (registers analyze, compare, demo, ...)

@@ -1,6 +1,6 @@
 """``mrig-sim figures``: the paper's Figs. 17, 18, 20-23 reproduced with our model.
 
-Registered through the :data:`mrig_sim.cli.commands._EXTRA` hook; the work is done by
+Registered by :func:`mrig_sim.cli.main.build_parser` (``register``); the work is done by
 :func:`mrig_sim.analysis.figures.make_figures` (imported lazily: matplotlib is only loaded
 when the command runs).
 """
@@ -12,7 +12,6 @@ import sys
 
 from mrig_sim.params import build_parameters
 
-from . import commands
 
 
 def cmd_figures(args: argparse.Namespace) -> int:
@@ -44,4 +43,3 @@ def register(sub: argparse._SubParsersAction, add_parameter_options) -> None:
     p.set_defaults(func=cmd_figures)
 
 
-commands._EXTRA.append(register)
