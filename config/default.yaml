@@ -83,7 +83,7 @@ mrig_gyro:
       # variance reported for the unmeasured x/y angular velocity and roll/pitch
       unmeasured_axis_variance: 1.0e+06  # (0, 1e+12] (rad/s)^2
     time:
-      # largest clock step integrated at once; a larger jump (sim time) is clamped with a warning
+      # largest sim-time (/clock) step integrated at once; a larger jump is clamped with a warning (never below 3 publish periods; on the wall clock only stalls > 10 s are clamped)
       max_jump: 0.1  # [0.0001, 10] s
     recording:
       # record a rosbag2 (MCAP) bag of everything the node publishes
