@@ -172,3 +172,23 @@ def test_phase_reduction_explains_the_defect_drift():
                                   0.8 * red.lock_in_rate, 6.0, 2.0)
             assert abs(locked) < 1e-3
     assert amps[1] / amps[0] == pytest.approx(2.0, rel=1e-3)      # linear in the defect
+
+
+def test_batch_readout_equals_the_node_core_readout():
+    """simulate() (vectorised readout) and GyroCore (the node's streaming readout) give the
+    same estimates for the same profile: one model, one readout formula."""
+    from mrig_sim.sensor.core import GyroCore
+
+    params = ParameterSet({"defects.density_amplitude": 2e-7, "publish_rate": 200.0})
+    res = simulate(params, parse_profile("steps:0@0,3@0.2,-2@0.6"), 1.0, 200.0)
+    core = GyroCore(params)
+    prof = parse_profile("steps:0@0,3@0.2,-2@0.6")
+    angles, rates = [], []
+    for k in range(1, len(res.time)):
+        t0, t1 = res.time[k - 1], res.time[k]
+        core.advance(t1 - t0, prof.rate(t0))
+        s = core.sample()
+        angles.append(s.reading.estimated_angle)
+        rates.append(s.reading.estimated_rate)
+    assert np.allclose(angles, res.estimated_angle[1:], rtol=0, atol=1e-12)
+    assert np.allclose(rates, res.estimated_rate[1:], rtol=0, atol=1e-9)

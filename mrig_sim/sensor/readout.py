@@ -15,7 +15,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mrig_sim.dynamics.orbital import PatternAngleUnwrapper, contact_amplitudes, orbital_elements
+from mrig_sim.dynamics.orbital import (
+    PatternAngleUnwrapper,
+    contact_amplitudes,
+    orbital_elements,
+    orbital_elements_array,
+)
 
 #: |C| or |S| above this fraction of the gap raises a warning
 NEAR_GAP_FRACTION = 0.8
@@ -82,6 +87,28 @@ class GyroReadout:
                        momentum=el.momentum, modal_angle=theta,
                        physical_angle=theta / self.mode_number, estimated_angle=angle,
                        estimated_rate=rate, contact_amplitude=max(contact_amplitudes(state)))
+
+
+def readout_arrays(states: np.ndarray, times: np.ndarray, eta: float,
+                   first_rate: float = 0.0) -> dict[str, np.ndarray]:
+    """The readout of a whole run at once (vectorised :class:`GyroReadout`, no noise).
+
+    ``states`` (N, 4) at ``times`` (N,) [s]; the estimate is zeroed at the first sample;
+    ``first_rate`` [rad/s] is the rate output of the first sample.  Returns the orbital
+    elements (``r``, ``q``, ``E``, ``K``, unwrapped ``theta``) plus ``estimated_angle``,
+    ``estimated_rate`` and ``contact_amplitude``.
+    """
+    out = orbital_elements_array(states)
+    estimated = (out["theta"] - out["theta"][0]) / eta
+    rate = np.empty_like(estimated)
+    rate[0] = first_rate
+    if len(times) > 1:
+        rate[1:] = np.diff(estimated) / np.diff(times)
+    out["estimated_angle"] = estimated
+    out["estimated_rate"] = rate
+    out["contact_amplitude"] = np.maximum(np.hypot(states[:, 0], states[:, 1]),
+                                          np.hypot(states[:, 2], states[:, 3]))
+    return out
 
 
 @dataclass(frozen=True)

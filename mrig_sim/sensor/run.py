@@ -20,11 +20,10 @@ from scipy.integrate import solve_ivp
 
 from mrig_sim.dynamics.analytic import free_precession_rate, instantaneous_precession_rate
 from mrig_sim.dynamics.model import GyroModel
-from mrig_sim.dynamics.orbital import orbital_elements_array
 from mrig_sim.dynamics.stepper import SlowFlowStepper
 
 from .profiles import RateProfile
-from .readout import DECAYED_AMPLITUDE
+from .readout import DECAYED_AMPLITUDE, readout_arrays
 
 #: fraction of the last constant-rate segment skipped before fitting the precession rate
 SETTLE_FRACTION = 0.5
@@ -117,19 +116,14 @@ def _result(gyro: GyroModel, profile: RateProfile, duration: float, t: np.ndarra
             states: np.ndarray, true_angle: np.ndarray, true_rate: np.ndarray,
             status: str) -> RunResult:
     coeffs = gyro.coefficients
-    el = orbital_elements_array(states)
-    theta = el["theta"]
-    estimated = (theta - theta[0]) / coeffs.eta
-    est_rate = np.empty_like(estimated)
-    est_rate[1:] = np.diff(estimated) / np.diff(t) if len(t) > 1 else 0.0
     first = instantaneous_precession_rate(gyro.flow, states[0], float(true_rate[0]))
-    est_rate[0] = first / coeffs.eta if math.isfinite(first) else 0.0
-    contact = np.maximum(np.hypot(states[:, 0], states[:, 1]), np.hypot(states[:, 2],
-                                                                      states[:, 3]))
+    ro = readout_arrays(states, t, coeffs.eta, first / coeffs.eta if math.isfinite(first)
+                        else 0.0)
     res = RunResult(
         model=gyro, profile=profile, time=t, true_rate=true_rate, true_angle=true_angle,
-        state=states, modal_angle=theta, major=el["r"], quadrature=el["q"], energy=el["E"],
-        estimated_angle=estimated, estimated_rate=est_rate, contact_amplitude=contact,
+        state=states, modal_angle=ro["theta"], major=ro["r"], quadrature=ro["q"],
+        energy=ro["E"], estimated_angle=ro["estimated_angle"],
+        estimated_rate=ro["estimated_rate"], contact_amplitude=ro["contact_amplitude"],
         status=status, message="")
     if status == "contact":
         res.message = (f"contact at t = {t[-1]:.6g} s: the rim reached the electrodes "
