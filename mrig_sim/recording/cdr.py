@@ -152,9 +152,7 @@ class CdrLayout:
         for f in self._fields(key):
             if f.kind == "prim":
                 if f.count == -1:
-                    pos = _align(pos, 4, pads)
-                    (n,) = _U32.unpack_from(buf, pos)
-                    pos += 4
+                    pos, n = _count(buf, pos, f, pads)
                     if n:
                         pos = _align(pos, f.size, pads)
                         pos += n * f.size
@@ -162,12 +160,7 @@ class CdrLayout:
                     pos = _align(pos, f.size, pads)
                     pos += f.size * (1 if f.count is None else f.count)
             elif f.kind == "string":
-                if f.count == -1:
-                    pos = _align(pos, 4, pads)
-                    (n,) = _U32.unpack_from(buf, pos)
-                    pos += 4
-                else:
-                    n = 1 if f.count is None else f.count
+                pos, n = _count(buf, pos, f, pads)
                 for _ in range(n):
                     pos = _align(pos, 4, pads)
                     (length,) = _U32.unpack_from(buf, pos)
@@ -175,12 +168,7 @@ class CdrLayout:
                     if pos > size_limit:
                         raise IndexError("string runs past the end")
             else:
-                if f.count == -1:
-                    pos = _align(pos, 4, pads)
-                    (n,) = _U32.unpack_from(buf, pos)
-                    pos += 4
-                else:
-                    n = 1 if f.count is None else f.count
+                pos, n = _count(buf, pos, f, pads)
                 if n > size_limit:
                     raise IndexError("sequence longer than the data")
                 for _ in range(n):
@@ -188,6 +176,16 @@ class CdrLayout:
             if pos > size_limit:
                 raise IndexError("field runs past the end")
         return pos
+
+
+def _count(buf: bytes, pos: int, f: _Field, pads: list[tuple[int, int]]) -> tuple[int, int]:
+    """(position after the count, element count) of field ``f``: a 4-aligned uint32 prefix
+    for a sequence (count -1), else the fixed array length (1 for a scalar)."""
+    if f.count == -1:
+        pos = _align(pos, 4, pads)
+        (n,) = _U32.unpack_from(buf, pos)
+        return pos + 4, n
+    return pos, 1 if f.count is None else f.count
 
 
 def _align(pos: int, alignment: int, pads: list[tuple[int, int]]) -> int:
