@@ -61,6 +61,8 @@ mrig_gyro:
     seed: 0  # [0, 2147483647]
     # rate of the imu output and of the integration steps
     publish_rate: 200.0  # [1, 5000] Hz
+    # rate of the resonator/* topics (at most publish_rate; the imu alone runs at publish_rate)
+    resonator_topics_rate: 100.0  # [1, 5000] Hz
     # frame_id of the published Imu (REP 145)
     frame_id: 'imu_link'  # any string
     integration:

@@ -57,7 +57,7 @@ def test_missing_bag(tmp_path, capsys, good):
 def test_truncated_mcap_names_the_recovery(tmp_path, capsys, good):
     bag = tmp_path / "bag"
     shutil.copytree(good, bag)
-    mcap = bag / "bag_0.mcap"
+    mcap = bag / "bag.mcap"
     data = mcap.read_bytes()
     mcap.write_bytes(data[: len(data) // 2])             # metadata.yaml still there
     rc, err = run_cli(capsys, "analyze", str(bag))

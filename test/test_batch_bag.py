@@ -108,16 +108,16 @@ def test_same_inputs_give_byte_identical_bags(tmp_path):
     profile = parse_profile(PROFILE, 1.0)
     a = write_batch_bag(tmp_path / "a" / "run", params, profile, 1.0, 40.0)
     b = write_batch_bag(tmp_path / "b" / "run", params, profile, 1.0, 40.0)
-    mcap_a = (a.path / "run_0.mcap").read_bytes()
-    assert mcap_a == (b.path / "run_0.mcap").read_bytes()
+    mcap_a = (a.path / "run.mcap").read_bytes()
+    assert mcap_a == (b.path / "run.mcap").read_bytes()
     assert (a.path / "metadata.yaml").read_text() == (b.path / "metadata.yaml").read_text()
     # another directory name: same payloads (the name is only in the MCAP metadata)
     c = write_batch_bag(tmp_path / "c" / "other", params, profile, 1.0, 40.0)
-    assert payloads(c.path / "other_0.mcap") == payloads(a.path / "run_0.mcap")
+    assert payloads(c.path / "other.mcap") == payloads(a.path / "run.mcap")
     # another seed: different noise in the Imu, same physics
     d = write_batch_bag(tmp_path / "d" / "run", params.updated({"seed": 12}), profile, 1.0,
                         40.0)
-    pa, pd = payloads(a.path / "run_0.mcap"), payloads(d.path / "run_0.mcap")
+    pa, pd = payloads(a.path / "run.mcap"), payloads(d.path / "run.mcap")
     imu_a = [m for topic, _, m in pa if topic == "/imu"]
     imu_d = [m for topic, _, m in pd if topic == "/imu"]
     orbit_a = [m for topic, _, m in pa if topic == "/resonator/orbit"]

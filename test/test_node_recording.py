@@ -121,7 +121,7 @@ def test_bag_is_complete_after_signal(tmp_path, sig):
     assert custom["mrig_sim_source"] == "node"
 
     # the mcap library reads the same messages (summary present: a complete file)
-    mcap_file = bag_dir / f"{name}_0.mcap"
+    mcap_file = bag_dir / f"{name}.mcap"
     with mcap_file.open("rb") as stream:
         reader = make_reader(stream)
         summary = reader.get_summary()
@@ -156,7 +156,7 @@ def test_bag_after_sigkill_is_recoverable(tmp_path):
     assert overlap == seen[:len(overlap)]
     lost = seen[-1] - got[-1]
     assert flushes >= 1 and 0.0 <= lost <= 1.5, (lost, flushes)
-    with (bag_dir / "killed_0.mcap").open("rb") as stream:
+    with (bag_dir / "killed.mcap").open("rb") as stream:
         assert make_reader(stream).get_summary() is not None
 
 

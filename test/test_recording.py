@@ -1,10 +1,12 @@
-"""Tests of mrig_sim.recording: real bag files read back by rosbags, mcap and rclpy.
+"""Tests of mrig_sim.recording: real bag files (rosbags' Writer) read back by rosbags, mcap and
+rclpy.
 
 No ROS graph: nothing here calls rclpy.init (serialisation only).
 """
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import signal
@@ -16,7 +18,9 @@ import time
 from io import BytesIO
 from pathlib import Path
 
+import numpy as np
 import pytest
+import yaml
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Vector3Stamped
@@ -29,28 +33,31 @@ from rcl_interfaces.msg import Parameter, ParameterEvent, ParameterType, Paramet
 from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Reader as Rosbag2Reader
-from rosbags.typesys import Stores, get_typestore
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Empty
 
 from mrig_sim.recording import (
+    TYPESTORE,
     BagClosedError,
+    BagCompleteError,
     BagExistsError,
     BagWriter,
-    CdrLayout,
-    CdrLayoutError,
     InvalidArgumentError,
     MessageTypeMismatchError,
     QosProfile,
     RecordingError,
     RecoveryError,
+    StampedLayout,
     TopicConflictError,
     UnknownMessageTypeError,
     UnknownTopicError,
-    get_message_definition,
+    canonical_cdr,
+    message_definition,
     recover_bag,
     unique_bag_path,
 )
+from mrig_sim.recording.payloads import FLOAT_FIELDS
+from mrig_sim.recording.writer import CUSTOM_DATA_FILE
 
 REPO = Path(__file__).resolve().parents[1]
 T0 = 1_700_000_000_000_000_000  # ns
@@ -161,11 +168,16 @@ def written_bag(tmp_path_factory):
 
 def test_layout_and_metadata(written_bag):
     bag, plan = written_bag
-    assert sorted(p.name for p in bag.path.iterdir()) == ["metadata.yaml", "run_0.mcap"]
-    text = (bag.path / "metadata.yaml").read_text()
-    assert text.startswith("rosbag2_bagfile_information:\n  version: 9\n")
-    assert "  storage_identifier: mcap\n" in text
-    assert "  ros_distro: jazzy\n" in text
+    # rosbags' names: <bag>.mcap (rosbag2 writes <bag>_0.mcap), ros_distro "rosbags"; the
+    # custom_data file kept for recovery is gone once the bag is complete
+    assert sorted(p.name for p in bag.path.iterdir()) == ["metadata.yaml", "run.mcap"]
+    info = yaml.safe_load((bag.path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["version"] == 9 and info["storage_identifier"] == "mcap"
+    assert info["ros_distro"] == "rosbags"
+    assert info["relative_file_paths"] == ["run.mcap"]
+    hashes = {t["topic_metadata"]["name"]: t["topic_metadata"]["type_description_hash"]
+              for t in info["topics_with_message_count"]}
+    assert hashes["/imu"] == installed_type_hash("sensor_msgs/msg/Imu")
     assert bag.message_count == len(plan) + 1
 
 
@@ -240,8 +252,7 @@ def test_mcap_reader_roundtrip(written_bag):
             assert schema.encoding == "ros2msg"
         for channel in summary.channels.values():
             assert channel.message_encoding == "cdr"
-            assert channel.metadata["topic_type_hash"].startswith("RIHS01_")
-            assert "offered_qos_profiles" in channel.metadata
+            assert "offered_qos_profiles" in channel.metadata   # rosbags writes no type hash here
         metadata_names = [m.name for m in reader.iter_metadata()]
         assert "rosbag2" in metadata_names
         decoded = list(reader.iter_decoded_messages(topics=["/imu", "/parameter_events"]))
@@ -271,32 +282,26 @@ def test_rclpy_deserialize_roundtrip(written_bag):
         assert [deserialize_message(data, cls) for data in by_topic[topic]] == refs
 
 
-def test_schema_text_follows_rosbag2():
-    definition = get_message_definition("sensor_msgs/msg/Imu")
-    share = Path(sys.prefix) / "share"
-    sep = "\n" + "=" * 80 + "\n"
-    expected = (share / "sensor_msgs/msg/Imu.msg").read_text()
-    # Dependencies of Imu sorted, each followed depth-first by its own (Header -> Time).
-    for dep, path in [
-        ("geometry_msgs/Quaternion", "geometry_msgs/msg/Quaternion.msg"),
-        ("geometry_msgs/Vector3", "geometry_msgs/msg/Vector3.msg"),
-        ("std_msgs/Header", "std_msgs/msg/Header.msg"),
-        ("builtin_interfaces/Time", "builtin_interfaces/msg/Time.msg"),
-    ]:
-        expected += f"{sep}MSG: {dep}\n" + (share / path).read_text()
-    assert definition.text == expected
-    assert definition.encoding == "ros2msg"
-    assert definition.type_hash.startswith("RIHS01_") and len(definition.type_hash) == 71
-    # Package-relative names (Parameter[] in rcl_interfaces) resolve in the same package.
-    event = get_message_definition("rcl_interfaces/msg/ParameterEvent").text
-    assert "MSG: rcl_interfaces/Parameter\n" in event
-    assert "MSG: rcl_interfaces/ParameterValue\n" in event
+def installed_type_hash(msg_type: str) -> str:
+    """RIHS01 hash from the installed ROS package's ``.json`` (independent of rosbags)."""
+    package, _, name = msg_type.split("/")
+    path = Path(sys.prefix) / "share" / package / "msg" / f"{name}.json"
+    data = json.loads(path.read_text())
+    return next(h["hash_string"] for h in data["type_hashes"] if h["type_name"] == msg_type)
 
 
-def test_canonical_cdr_matches_rosbags_serializer():
-    """rclpy leaves garbage in CDR padding (and extra bytes for some types): canonical form
-    equals what rosbags serialises, and rclpy still deserialises it."""
-    store = get_typestore(Stores.ROS2_JAZZY)
+def test_message_definitions_and_hashes_match_the_installed_packages():
+    for msg_type in ("sensor_msgs/msg/Imu", "rcl_interfaces/msg/ParameterEvent",
+                     "diagnostic_msgs/msg/DiagnosticArray", "geometry_msgs/msg/QuaternionStamped"):
+        text, rihs01 = message_definition(msg_type)
+        assert rihs01 == installed_type_hash(msg_type), msg_type
+        assert "MSG: std_msgs/Header" in text or msg_type.startswith("rcl_")
+    assert message_definition("sensor_msgs/Imu") == message_definition("sensor_msgs/msg/Imu")
+
+
+def test_canonical_cdr_matches_rclpy():
+    """rclpy leaves garbage in CDR padding (and extra bytes for some types): the canonical form
+    is the typestore's serialisation, and rclpy deserialises it to the same message."""
     samples = [
         make_imu(3, T0),
         make_vec(5, T0),
@@ -308,17 +313,38 @@ def test_canonical_cdr_matches_rosbags_serializer():
     for msg in samples:
         cls = type(msg)
         msg_type = f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}"
-        layout = CdrLayout(msg_type, get_message_definition(msg_type).text)
-        canonical = layout.canonicalize(serialize_message(msg))
-        reference = bytes(store.serialize_cdr(store.deserialize_cdr(canonical, msg_type), msg_type))
-        assert canonical == reference, msg_type
+        canonical = canonical_cdr(serialize_message(msg), msg_type)
         assert deserialize_message(canonical, cls) == msg
-        assert layout.canonicalize(canonical) == canonical
-    with pytest.raises(CdrLayoutError):
-        layout = CdrLayout(
-            "sensor_msgs/msg/Imu", get_message_definition("sensor_msgs/msg/Imu").text
-        )
-        layout.canonicalize(serialize_message(make_imu(0, T0))[:100])
+        assert canonical_cdr(canonical, msg_type) == canonical
+        assert bytes(TYPESTORE.serialize_cdr(TYPESTORE.deserialize_cdr(canonical, msg_type),
+                                             msg_type)) == canonical
+    with pytest.raises(InvalidArgumentError):
+        canonical_cdr(serialize_message(make_imu(0, T0))[:100], "sensor_msgs/msg/Imu")
+    with pytest.raises(InvalidArgumentError):
+        canonical_cdr(b"\x00\x00\x00\x00", "sensor_msgs/msg/Imu")     # big endian
+
+
+@pytest.mark.parametrize("msg_type", sorted(FLOAT_FIELDS))
+def test_block_payloads_equal_the_typestore_serialisation(msg_type):
+    """Payloads built from numpy arrays are byte for byte the typestore's CDR of the message
+    with those stamps and values, each value in the field FLOAT_FIELDS names."""
+    rng = np.random.default_rng(5)
+    for frame_id in ("", "imu_link", "abc"):          # 0..3 bytes of padding before the floats
+        layout = StampedLayout.of(msg_type, frame_id)
+        stamps = np.array([0, 1, 999_999_999, 1_700_000_000_123_456_789, 2**31 * 10**9 - 1])
+        values = rng.normal(size=(len(stamps), layout.floats))
+        for data, t, row in zip(layout.build(stamps, values), stamps, values, strict=True):
+            msg = TYPESTORE.deserialize_cdr(data, msg_type)
+            assert bytes(TYPESTORE.serialize_cdr(msg, msg_type)) == data
+            assert msg.header.frame_id == frame_id
+            assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == t
+            for name, value in zip(FLOAT_FIELDS[msg_type], row, strict=True):
+                obj = msg
+                base, _, index = name.partition("[")
+                for part in base.split("."):
+                    obj = getattr(obj, part)
+                got = obj[int(index[:-1])] if index else obj
+                assert got == value, name
 
 
 # -- errors -----------------------------------------------------------------------------------
@@ -350,7 +376,7 @@ def test_unique_bag_path(tmp_path):
     bag = BagWriter.create_unique(base)
     bag.close()
     assert bag.path == tmp_path / "run_2"
-    assert (tmp_path / "run_2" / "run_2_0.mcap").is_file()
+    assert (tmp_path / "run_2" / "run_2.mcap").is_file()
 
 
 def test_unknown_message_type(tmp_path):
@@ -358,7 +384,7 @@ def test_unknown_message_type(tmp_path):
         with pytest.raises(UnknownMessageTypeError, match="nonexistent_msgs/msg/Gyro") as info:
             bag.add_topic("/x", "nonexistent_msgs/msg/Gyro")
         assert isinstance(info.value, RecordingError)
-        assert "Gyro.msg not found" in str(info.value)
+        assert "typestore" in str(info.value)
         with pytest.raises(UnknownMessageTypeError, match="NoSuchType"):
             bag.add_topic("/x", "sensor_msgs/msg/NoSuchType")
         with pytest.raises(InvalidArgumentError):
@@ -379,16 +405,22 @@ def test_unknown_message_type(tmp_path):
             bag.write("/imu", make_imu(0, T0), 1.5)
         with pytest.raises(InvalidArgumentError):
             bag.set_custom_data("seed", 42)
-        with pytest.raises(CdrLayoutError):
-            bag.write_serialized("/imu", b"\x00\x01\x00\x00\x01\x02", T0)
+        with pytest.raises(InvalidArgumentError):
+            bag.write_serialized("/imu", "not bytes", T0)
         bag.write("/imu", make_imu(0, T0), T0)
     bag.close()  # idempotent
     with pytest.raises(BagClosedError):
         bag.write("/imu", make_imu(1, T0), T0 + 1)
     with AnyReader([bag.path]) as reader:
         assert reader.message_count == 1
-    with pytest.raises(RecoveryError, match="complete"):
+    with pytest.raises(BagCompleteError, match="complete, nothing to do"):
         recover_bag(bag.path)
+    assert issubclass(BagCompleteError, RecoveryError)
+    for size in (0, 600 * 1024):
+        with pytest.raises(InvalidArgumentError, match="chunk_size"):
+            BagWriter(tmp_path / f"c{size}", chunk_size=size)
+    with pytest.raises(InvalidArgumentError, match="compression"):
+        BagWriter(tmp_path / "lz4", compression="lz4")      # rosbags' MCAP storage: zstd only
 
 
 # -- determinism, compression, threads --------------------------------------------------------
@@ -444,11 +476,11 @@ def test_identical_writes_in_two_processes(tmp_path):
         _, err = proc.communicate(timeout=60)
         assert proc.returncode == 0, err
     one, two = (tmp_path / d / "run" for d in ("p1", "p2"))
-    assert (one / "run_0.mcap").read_bytes() == (two / "run_0.mcap").read_bytes()
+    assert (one / "run.mcap").read_bytes() == (two / "run.mcap").read_bytes()
     assert (one / "metadata.yaml").read_bytes() == (two / "metadata.yaml").read_bytes()
 
 
-@pytest.mark.parametrize("compression", ["lz4", "none", "zstd"])
+@pytest.mark.parametrize("compression", ["none", "zstd"])
 def test_compressions_read_back(tmp_path, compression):
     plan = message_plan(100)
     bag = write_bag(tmp_path / "bag", plan, compression=compression, chunk_size=4096)
@@ -525,30 +557,35 @@ def test_recover_any_truncation(tmp_path):
     for k, cut in enumerate(cuts):
         bag_dir = tmp_path / f"cut{k}" / "run"
         bag_dir.mkdir(parents=True)
-        (bag_dir / "run_0.mcap").write_bytes(data[:cut])
+        (bag_dir / "run.mcap").write_bytes(data[:cut])
+        # what the killed writer leaves beside the MCAP (BagWriter keeps custom_data there)
+        (bag_dir / CUSTOM_DATA_FILE).write_text(yaml.safe_dump({"seed": "1234"}))
         with pytest.raises(Exception):  # rosbags cannot read a file without footer
-            Rosbag2Reader(bag_dir / "run_0.mcap").open()
+            Rosbag2Reader(bag_dir / "run.mcap").open()
         expected = sum(n for _, end, n in table if end <= cut)
         assert recover_bag(bag_dir) == expected, f"cut at {cut}"
-        assert (bag_dir / "run_0.mcap.truncated").read_bytes() == data[:cut]
+        assert (bag_dir / "run.mcap.truncated").read_bytes() == data[:cut]
         with AnyReader([bag_dir]) as reader:
             assert reader.message_count == expected
             assert sum(1 for _ in reader.messages()) == expected
             custom = reader.readers[0].storage.metadata.custom
         assert custom["seed"] == "1234"
-        assert custom["recovered_from"] == "run_0.mcap.truncated"
+        assert custom["recovered_from"] == "run.mcap.truncated"
+        assert not (bag_dir / CUSTOM_DATA_FILE).exists()
 
 
 def test_recover_stops_at_corrupt_chunk(tmp_path):
-    """A flipped byte inside a chunk (CRC mismatch) ends the recovered part before it."""
-    bag = write_bag(tmp_path / "full" / "run", message_plan(100), compression="none",
+    """A flipped byte inside a chunk ends the recovered part before it. rosbags writes no chunk
+    CRC (the old writer's check), so the corruption is found by zstd and by reading every
+    message as CDR of its type; a changed float inside a message would go unnoticed."""
+    bag = write_bag(tmp_path / "full" / "run", message_plan(100), compression="zstd",
                     chunk_size=2048)  # fmt: skip
     table = chunk_table(bag.mcap_path)
     data = bytearray(bag.mcap_path.read_bytes())
-    data[table[3][1] - 20] ^= 0xFF  # inside the message bytes of chunk 3
+    data[table[3][0] + 80] ^= 0xFF  # inside the compressed message bytes of chunk 3
     bag_dir = tmp_path / "corrupt" / "run"
     bag_dir.mkdir(parents=True)
-    (bag_dir / "run_0.mcap").write_bytes(bytes(data[: table[5][0]]))
+    (bag_dir / "run.mcap").write_bytes(bytes(data[: table[5][0]]))
     assert recover_bag(bag_dir) == sum(n for _, _, n in table[:3])
 
 
@@ -564,11 +601,14 @@ def test_recover_complete_mcap_without_metadata(written_bag, tmp_path):
     bag, plan = written_bag
     copy = tmp_path / "run"
     copy.mkdir()
-    shutil.copy(bag.mcap_path, copy / "run_0.mcap")
+    shutil.copy(bag.mcap_path, copy / "run.mcap")
     assert recover_bag(copy) == len(plan) + 1
-    assert (copy / "run_0.mcap").read_bytes() == bag.mcap_path.read_bytes()  # untouched
-    assert not (copy / "run_0.mcap.truncated").exists()
-    assert (copy / "metadata.yaml").read_text() == (bag.path / "metadata.yaml").read_text()
+    assert (copy / "run.mcap").read_bytes() == bag.mcap_path.read_bytes()  # untouched
+    assert not (copy / "run.mcap.truncated").exists()
+    # rebuilt from the bag info rosbags stores in the MCAP (pyyaml: same content, not the
+    # same text as rosbags' ruamel output)
+    assert yaml.safe_load((copy / "metadata.yaml").read_text()) == \
+        yaml.safe_load((bag.path / "metadata.yaml").read_text())
 
 
 SIGKILL_WRITER = textwrap.dedent(
@@ -628,7 +668,7 @@ def test_sigkill_then_recover(tmp_path):
     recovered = recover_bag(bag_dir)
     assert time.perf_counter() - start < 5
     assert recovered >= flushed
-    assert (bag_dir / "killed_0.mcap.truncated").is_file()
+    assert (bag_dir / "killed.mcap.truncated").is_file()
     with AnyReader([bag_dir]) as reader:
         assert reader.message_count == recovered
         values = [reader.deserialize(raw, c.msgtype).angular_velocity.z
@@ -636,22 +676,22 @@ def test_sigkill_then_recover(tmp_path):
         custom = reader.readers[0].storage.metadata.custom
     assert values == [float(i) for i in range(recovered)]
     assert custom["seed"] == "7" and custom["W"] == "10.0"
-    assert custom["recovered_from"] == "killed_0.mcap.truncated"
+    assert custom["recovered_from"] == "killed.mcap.truncated"
 
 
 def test_flush_makes_messages_durable(tmp_path):
     """After flush() a copy of the open file recovers every message written so far."""
-    bag = BagWriter(tmp_path / "live", chunk_size=1 << 20)
+    bag = BagWriter(tmp_path / "live", chunk_size=512 * 1024)
     bag.add_topic("/imu", "sensor_msgs/msg/Imu")
     for i in range(37):
         bag.write_serialized("/imu", serialize_message(make_imu(i, T0)), T0 + i)
     snapshot = tmp_path / "snap" / "live"
     snapshot.mkdir(parents=True)
-    shutil.copy(bag.mcap_path, snapshot / "live_0.mcap")
+    shutil.copy(bag.mcap_path, snapshot / "live.mcap")
     assert recover_bag(snapshot) == 0  # still in the unfinished chunk
     bag.flush()
     shutil.rmtree(snapshot)
     snapshot.mkdir()
-    shutil.copy(bag.mcap_path, snapshot / "live_0.mcap")
+    shutil.copy(bag.mcap_path, snapshot / "live.mcap")
     assert recover_bag(snapshot) == 37
     bag.close()

@@ -40,7 +40,7 @@ def test_reference_readme_is_current():
 def test_regen_references_command(tmp_path, capsys):
     out = tmp_path / "data"
     assert main(["regen-references", "--out", str(out), "--only", "threshold"]) == 0
-    assert (out / "threshold" / "threshold_0.mcap").is_file()
+    assert (out / "threshold" / "threshold.mcap").is_file()
     assert (out / "README.md").is_file() and "wrote" in capsys.readouterr().out
     assert main(["compare", str(out / "threshold"), str(DATA / "threshold")]) == 0
     capsys.readouterr()

@@ -30,7 +30,6 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.serialization import serialize_message
 from std_srvs.srv import Trigger
 
 from mrig_sim.params import (
@@ -50,9 +49,12 @@ from .inputs import ProfileRateInput, StepClock, TopicRateInput
 from .messages import (
     RATE_INPUT_TYPES,
     TOPICS,
+    RateDecimator,
     SampleMessages,
     diagnostics_message,
+    imu_row,
     resonator_values,
+    state_rows,
     worst_level,
 )
 from .parameters import coerce_overrides, declarations, schema_updates
@@ -123,6 +125,8 @@ class GyroNode(Node):
         clock = self.get_clock()
         self._steps = StepClock(_max_jump(params, self._sim_time()), clock.now().nanoseconds)
         self._messages = SampleMessages()
+        self._resonator_due = RateDecimator(float(params["resonator_topics_rate"]),
+                                            float(params["publish_rate"]))
         self._pubs = {key: self.create_publisher(spec.msg_class, spec.name, spec.rclpy_qos())
                       for key, spec in TOPICS.items()}
         self._fqn = self.get_fully_qualified_name()
@@ -254,21 +258,20 @@ class GyroNode(Node):
                 self.get_logger().error(self._step_error, throttle_duration_sec=_THROTTLE)
         sample = core.sample()
         self._last_sample = sample
-        msgs = self._messages.fill(sample, core.state, core.params, now_ns)
-        rec = self._recorder
+        params = core.params
+        due = self._resonator_due.due(now_ns)
+        msgs = self._messages.fill(sample, core.state, params, now_ns, resonator=due)
         for key, msg in msgs.items():
             pub = self._pubs[key]
             # nobody listening: skip the DDS send (recording is unaffected)
-            send = key == "imu" or pub.get_subscription_count() > 0
-            if rec is None:
-                if send:
-                    pub.publish(msg)
-            else:
-                # serialise once: the same CDR goes to DDS (publish_raw) and into the bag
-                data = serialize_message(msg)
-                if send:
-                    pub.publish(data)
-                rec.write_serialized(key, data, now_ns)
+            if key == "imu" or pub.get_subscription_count() > 0:
+                pub.publish(msg)
+        rec = self._recorder
+        if rec is not None:       # float rows only; the bag writer thread builds the CDR
+            rec.record_step(now_ns, str(params["frame_id"]),
+                            imu_row(sample, float(params["imu.unmeasured_axis_variance"]),
+                                    float(params["imu.angular_velocity_variance"])),
+                            state_rows(sample, core.state) if due else None)
         self._published += 1
 
     # -- parameters --------------------------------------------------------------------------
@@ -393,6 +396,9 @@ class GyroNode(Node):
         changed = old.changed_names(new)
         if "publish_rate" in changed:
             self._step_timer.timer_period_ns = int(round(_period(new) * 1e9))
+        if changed & {"resonator_topics_rate", "publish_rate"}:
+            self._resonator_due.set_rates(float(new["resonator_topics_rate"]),
+                                          float(new["publish_rate"]))
         if changed & {"time.max_jump", "publish_rate"}:
             self._steps.max_jump = _max_jump(new, self._sim_time())
         if changed & {"rate_input.source", "rate_input.type", "rate_input.profile",
@@ -447,6 +453,11 @@ class GyroNode(Node):
             if err:
                 levels.append("ERROR")
                 messages.append(err)
+        if self._recorder is not None:
+            rec_level, rec_message = self._recorder.health()
+            if rec_message:
+                levels.append(rec_level)
+                messages.append(rec_message)
         level = worst_level(*levels)
         message = "; ".join(messages) if messages else health.message
         last_in = self._topic_input.last_input_time
@@ -470,6 +481,7 @@ class GyroNode(Node):
             ("rebuild in progress", self._rebuild is not None),
             ("rebuild worker", self._rebuilder.kind),
             ("recording", str(self._recorder.path) if self._recorder is not None else "off"),
+            ("recording dropped", self._recorder.dropped if self._recorder is not None else 0),
         ]
         return level, message, values
 

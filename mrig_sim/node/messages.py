@@ -195,20 +195,48 @@ def _set_vector3(msg, t_ns: int, frame_id: str, x: float, y: float, z: float):
 # node reuses one message per topic: constructing rclpy messages costs ~10x more than filling
 # them); the ``*_message`` functions fill a new one. Both give the same field values, hence
 # byte-identical CDR.
-def fill_imu(msg: Imu, sample, params: Mapping[str, object], t_ns: int) -> Imu:
-    """The REP 145 Imu of ``sample`` (see the module docstring for every field)."""
+def _imu_scalars(sample, unmeasured: float, override: float) -> tuple[float, float, float, float]:
+    """(yaw, z rate, yaw variance, z rate variance) of the Imu of ``sample``."""
     reading = sample.reading
-    unmeasured = float(params["imu.unmeasured_axis_variance"])
-    override = float(params["imu.angular_velocity_variance"])
     rate_var = override if override > 0.0 else _variance(sample.rate_variance, unmeasured)
     angle_var = _variance(sample.angle_variance, unmeasured)
+    return finite(reading.estimated_angle), finite(reading.estimated_rate), angle_var, rate_var
+
+
+def imu_row(sample, unmeasured: float, override: float) -> tuple[float, ...]:
+    """The 37 float64 fields of the Imu of ``sample`` in CDR order
+    (:data:`mrig_sim.recording.payloads.FLOAT_FIELDS`); the same values as :func:`fill_imu`."""
+    yaw, rate, angle_var, rate_var = _imu_scalars(sample, unmeasured, override)
+    u = unmeasured
+    return (*yaw_quaternion(yaw), u, 0.0, 0.0, 0.0, u, 0.0, 0.0, 0.0, angle_var,
+            0.0, 0.0, rate, u, 0.0, 0.0, 0.0, u, 0.0, 0.0, 0.0, rate_var,
+            0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+def state_rows(sample, state: Iterable[float]) -> dict[str, tuple[float, ...]]:
+    """The float fields of the four ``resonator/*`` messages, keyed like :data:`TOPICS`
+    (the same values as the ``fill_*`` functions)."""
+    r = sample.reading
+    return {
+        "orbit": (finite(r.major), finite(r.quadrature), finite(r.energy)),
+        "pattern": (finite(r.modal_angle), finite(r.physical_angle), finite(r.momentum)),
+        "rate": (finite(sample.true_rate), finite(sample.ideal_rate), finite(sample.drift)),
+        "amplitudes": tuple(finite(v) for v in state),
+    }
+
+
+def fill_imu(msg: Imu, sample, params: Mapping[str, object], t_ns: int) -> Imu:
+    """The REP 145 Imu of ``sample`` (see the module docstring for every field)."""
+    unmeasured = float(params["imu.unmeasured_axis_variance"])
+    override = float(params["imu.angular_velocity_variance"])
+    yaw, rate, angle_var, rate_var = _imu_scalars(sample, unmeasured, override)
     _set_header(msg, t_ns, str(params["frame_id"]))
     o = msg.orientation
-    o.x, o.y, o.z, o.w = yaw_quaternion(reading.estimated_angle)
+    o.x, o.y, o.z, o.w = yaw_quaternion(yaw)
     oc = msg.orientation_covariance
     oc[0], oc[4], oc[8] = unmeasured, unmeasured, angle_var
     av = msg.angular_velocity
-    av.x, av.y, av.z = 0.0, 0.0, finite(reading.estimated_rate)
+    av.x, av.y, av.z = 0.0, 0.0, rate
     ac = msg.angular_velocity_covariance
     ac[0], ac[4], ac[8] = unmeasured, unmeasured, rate_var
     msg.linear_acceleration_covariance[0] = -1.0
@@ -278,7 +306,9 @@ class SampleMessages:
         self._frame_id = ""
 
     def fill(self, sample, state: Iterable[float], params: Mapping[str, object],
-             t_ns: int) -> dict[str, object]:
+             t_ns: int, resonator: bool = True) -> dict[str, object]:
+        """Fill the messages of one step; ``resonator=False``: the Imu only (the
+        ``resonator/*`` topics are not due, :class:`RateDecimator`)."""
         m = self.messages
         if params is not self._params:
             self._params = params
@@ -286,6 +316,8 @@ class SampleMessages:
             self._imu_params = {k: params[k] for k in _IMU_PARAMS}
         frame_id = self._frame_id
         fill_imu(m["imu"], sample, self._imu_params, t_ns)
+        if not resonator:
+            return {"imu": m["imu"]}
         fill_orbit(m["orbit"], sample, frame_id, t_ns)
         fill_pattern(m["pattern"], sample, frame_id, t_ns)
         fill_rate(m["rate"], sample, frame_id, t_ns)
@@ -294,6 +326,34 @@ class SampleMessages:
 
 
 _IMU_PARAMS = ("frame_id", "imu.unmeasured_axis_variance", "imu.angular_velocity_variance")
+
+#: the per-step topics besides the Imu, published at ``resonator_topics_rate``
+RESONATOR_KEYS = ("orbit", "pattern", "rate", "amplitudes")
+
+
+class RateDecimator:
+    """Which steps publish the ``resonator/*`` topics: the first step at or after each multiple
+    of ``1 / resonator_topics_rate`` (on the stamp clock); every step when that rate is at least
+    ``publish_rate``. The node and the batch bag use the same rule."""
+
+    def __init__(self, rate_hz: float, publish_rate_hz: float) -> None:
+        self.set_rates(rate_hz, publish_rate_hz)
+
+    def set_rates(self, rate_hz: float, publish_rate_hz: float) -> None:
+        self.rate = float(rate_hz)
+        self.every_step = self.rate >= float(publish_rate_hz)
+        self._last: int | None = None
+
+    def due(self, t_ns: int) -> bool:
+        """True if the step stamped ``t_ns`` publishes the resonator topics."""
+        if self.every_step:
+            return True
+        # 1e-6 of a period absorbs the rounding of stamps on an exact grid
+        index = math.floor(t_ns * 1e-9 * self.rate + 1e-6)
+        if index == self._last:
+            return False
+        self._last = index
+        return True
 
 
 def sample_messages(sample, state: Iterable[float], params: Mapping[str, object],

@@ -139,6 +139,10 @@ SPECS: tuple[ParameterSpec, ...] = (
 NODE_SPECS: tuple[ParameterSpec, ...] = (
     _f("publish_rate", 200.0, "Hz", "rate of the imu output and of the integration steps",
        1.0, 5000.0, group="node"),
+    _f("resonator_topics_rate", 100.0, "Hz", "rate of the resonator/* topics (at most "
+       "publish_rate: each is published at the first step at or after every multiple of "
+       "1/resonator_topics_rate; the imu alone runs at publish_rate)", 1.0, 5000.0,
+       group="node"),
     ParameterSpec("frame_id", "str", "imu_link", "", "frame_id of the published Imu (REP 145)",
                   group="node"),
     ParameterSpec("rate_input.source", "str", "topic", "",

@@ -1,10 +1,10 @@
 """Record rosbag2 bags (MCAP storage) from Python, without a ROS graph.
 
-A bag is a directory ``<name>/`` holding ``<name>_0.mcap`` (ROS 2 CDR messages, ``ros2msg``
-schemas, profile ``ros2``, chunked and indexed) and ``metadata.yaml`` (rosbag2 format version 9,
-as written by ROS 2 Jazzy). ``ros2 bag info/play``, the ``rosbags`` library and the ``mcap``
-tools read it. Nothing here calls ``rclpy.init`` or creates a node: messages are serialised with
-``rclpy.serialization.serialize_message`` only.
+A bag is a directory ``<name>/`` holding ``<name>.mcap`` (ROS 2 CDR messages, ``ros2msg``
+schemas, profile ``ros2``, zstd chunks, indexed) and ``metadata.yaml`` (rosbag2 format version
+9), written by ``rosbags``' rosbag2 Writer with its MCAP storage; messages are serialised by the
+rosbags typestore (ROS 2 Jazzy), whose CDR has zeroed padding. ``ros2 bag``, ``rosbags`` and the
+``mcap`` tools read it. Nothing here calls ``rclpy.init``.
 
 Writing::
 
@@ -12,36 +12,33 @@ Writing::
 
     with BagWriter(unique_bag_path("runs/gyro"), custom_data={"seed": "42"}) as bag:
         bag.add_topic("/imu", "sensor_msgs/msg/Imu")                 # reliable, keep_last 10
-        bag.add_topic("/tf_static", "tf2_msgs/msg/TFMessage", qos="transient_local")
-        bag.write("/imu", imu_msg, stamp_ns)                          # log time, ns
-        bag.flush()                                                   # optional, see below
+        bag.write("/imu", imu_msg, stamp_ns)          # an rclpy or rosbags message; log time ns
+        bag.write_many("/imu", payloads, stamps_ns)   # CDR built by recording.payloads
+        bag.flush()                                   # end the chunk: durable after SIGKILL
 
-Crash safety and recovery: finished chunks (``chunk_size`` bytes, or whatever was written
-before :meth:`BagWriter.flush`) reach the OS immediately, so a writer killed with SIGKILL leaves
-an MCAP whose complete chunks are intact, but no summary and no ``metadata.yaml``. Run::
+Crash safety and recovery: each finished chunk reaches the OS at once, so a writer killed with
+SIGKILL leaves an MCAP whose complete chunks are intact, but no summary and no
+``metadata.yaml``. Run::
 
     python -m mrig_sim.recording <bag_dir>      # or recover_bag(bag_dir) -> count
 
-:func:`recover_bag` reads the MCAP up to the last complete, CRC-valid record, rewrites a complete
-MCAP (the original is kept as ``<name>_0.mcap.truncated``) and writes ``metadata.yaml``,
-including the ``custom_data`` the writer had set. It returns the number of messages recovered.
+Determinism: no wall-clock time is written anywhere, and the typestore writes zeroed CDR padding
+(rclpy's serialiser leaves uninitialised bytes there), so identical writes give byte-identical
+files.
 
-Determinism: messages are stored as *canonical* CDR (padding bytes zeroed, trailing bytes cut;
-:mod:`.cdr`), because ``serialize_message`` leaves uninitialised memory in the padding and, for
-some types, extra bytes at the end that make ``rosbags`` reject the message. No wall-clock time
-is written anywhere, so identical writes give byte-identical files.
-
-Modules: :mod:`.writer` (BagWriter), :mod:`.recover`, :mod:`.schema` (message definitions and
-type hashes), :mod:`.cdr` (canonical CDR), :mod:`.qos` (offered QoS profiles),
-:mod:`.metadata` (metadata.yaml), :mod:`.errors`.
+Modules: :mod:`.writer` (BagWriter, the parts rosbags' Writer does not do), :mod:`.recover`,
+:mod:`.typestore` (definitions, type hashes, canonical CDR), :mod:`.payloads` (CDR of message
+blocks from numpy arrays), :mod:`.qos` (offered QoS profiles), :mod:`.batch` (offline runs),
+:mod:`.errors`.
 """
 
 from __future__ import annotations
 
-from .cdr import CdrLayout, CdrLayoutError
 from .errors import (
     BagClosedError,
+    BagCompleteError,
     BagExistsError,
+    DiskFullError,
     InvalidArgumentError,
     MessageTypeMismatchError,
     RecordingError,
@@ -50,29 +47,32 @@ from .errors import (
     UnknownMessageTypeError,
     UnknownTopicError,
 )
+from .payloads import StampedLayout
 from .qos import QOS_PRESETS, QosProfile
 from .recover import recover_bag
-from .schema import MessageDefinition, get_message_definition
+from .typestore import TYPESTORE, canonical_cdr, message_definition
 from .writer import BagWriter, mcap_file_name, unique_bag_path
 
 __all__ = [
     "QOS_PRESETS",
+    "TYPESTORE",
     "BagClosedError",
+    "BagCompleteError",
     "BagExistsError",
     "BagWriter",
-    "CdrLayout",
-    "CdrLayoutError",
+    "DiskFullError",
     "InvalidArgumentError",
-    "MessageDefinition",
     "MessageTypeMismatchError",
     "QosProfile",
     "RecordingError",
     "RecoveryError",
+    "StampedLayout",
     "TopicConflictError",
     "UnknownMessageTypeError",
     "UnknownTopicError",
-    "get_message_definition",
+    "canonical_cdr",
     "mcap_file_name",
+    "message_definition",
     "recover_bag",
     "unique_bag_path",
 ]

@@ -5,8 +5,10 @@ under a rate profile and writes what the node records (``mrig_sim/node/recorder.
 same topics, types, QoS and message builders (:mod:`mrig_sim.node.messages`), so that an
 offline bag and a node bag differ only in timing.
 
-* Topics (root namespace): ``/imu``, ``/resonator/orbit``, ``/resonator/pattern``,
-  ``/resonator/rate``, ``/resonator/amplitudes`` every output sample; ``/diagnostics`` once per
+* Topics (root namespace): ``/imu`` every output sample, ``/resonator/orbit``,
+  ``/resonator/pattern``, ``/resonator/rate``, ``/resonator/amplitudes`` at
+  ``resonator_topics_rate`` (the node's rule, :class:`~mrig_sim.node.messages.RateDecimator`;
+  every sample when it is at least the output rate); ``/diagnostics`` once per
   simulated second; ``/parameter_events`` one event with every parameter as
   ``new_parameters`` at t = 0 (the node writes the same when its bag opens); and the true
   input rate on ``/angular_rate`` (``geometry_msgs/msg/Vector3Stamped``, vector.z [rad/s],
@@ -25,8 +27,11 @@ offline bag and a node bag differ only in timing.
   profile, duration and output rate give byte-identical message payloads, and a byte-identical
   ``.mcap`` when the bag directory has the same name (the name is in the MCAP metadata).
 
-As the node's recorder, the bag is flushed (an MCAP chunk ends) once per simulated second, so an
-interrupted run leaves a recoverable bag (``python -m mrig_sim.recording BAG``).
+Output path: the float rows of every message are collected per simulated second
+(:class:`~mrig_sim.node.recorder.StepBlock`, the same row functions as the node) and turned into
+CDR payloads with numpy (:mod:`mrig_sim.recording.payloads`); no rclpy message object is built
+per sample. As the node's recorder, the bag is flushed (an MCAP chunk ends) once per simulated
+second, so an interrupted run leaves a recoverable bag (``python -m mrig_sim.recording BAG``).
 
 A contact (the rim reaching the electrodes) does not stop the run: as on the node the state
 stays frozen, messages keep coming and ``/diagnostics`` reports ERROR.
@@ -154,11 +159,13 @@ def write_batch_bag(path: str | Path, params: Mapping[str, object], profile: Rat
         PARAMETER_EVENTS,
         RATE_INPUT_TYPES,
         TOPICS,
+        RateDecimator,
         diagnostics_message,
+        imu_row,
         parameter_event_message,
-        sample_messages,
-        stamp,
+        state_rows,
     )
+    from mrig_sim.node.recorder import StepBlock  # noqa: PLC0415
 
     if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
         raise ValueError(f"--duration must be a positive number of seconds, got {duration!r}")
@@ -208,23 +215,36 @@ def write_batch_bag(path: str | Path, params: Mapping[str, object], profile: Rat
     source = ProfileRateInput(profile, origin=0.0)
     in_spec = RATE_INPUT_TYPES["vector3_stamped"].spec
     names = {key: qualified(spec.name, namespace) for key, spec in TOPICS.items()}
-    in_topic = qualified(in_spec.name, namespace)
+    names["angular_rate"] = qualified(in_spec.name, namespace)
+    types = {key: spec.type_name for key, spec in TOPICS.items()}
+    types["angular_rate"] = in_spec.type_name
     frame_id = str(pset["frame_id"])
+    resonator_due = RateDecimator(float(pset["resonator_topics_rate"]), float(output_rate))
+    layouts: dict = {}
 
     writer = BagWriter(path, custom_data=custom, compression=compression)
     count = 0
+    block = StepBlock(frame_id)
+
+    def write_block() -> int:
+        nonlocal block
+        written = 0
+        for key, payloads, stamps in block.payloads(types, layouts):
+            writer.write_many(names[key], payloads, stamps)
+            written += len(payloads)
+        block = StepBlock(frame_id)
+        return written
+
     try:
         for key, spec in TOPICS.items():
             writer.add_topic(names[key], spec.type_name, spec.bag_qos())
         writer.add_topic(PARAMETER_EVENTS.name, PARAMETER_EVENTS.type_name,
                          PARAMETER_EVENTS.bag_qos())
-        writer.add_topic(in_topic, in_spec.type_name, in_spec.bag_qos())
+        writer.add_topic(names["angular_rate"], in_spec.type_name, in_spec.bag_qos())
         writer.write(PARAMETER_EVENTS.name,
                      parameter_event_message(node_name, 0, new=dict(pset)), 0)
         count += 1
         t_prev = 0.0
-        in_msg = in_spec.msg_class()
-        in_msg.header.frame_id = frame_id
         for k in range(n_out + 1):
             t_ns = int(round(k * period_ns))
             t = t_ns / NS
@@ -241,14 +261,15 @@ def write_batch_bag(path: str | Path, params: Mapping[str, object], profile: Rat
                     core.advance(t1 - t0, r0, r1)
             t_prev = t
             sample = core.sample()
-            for key, msg in sample_messages(sample, core.state, core.params, t_ns).items():
-                writer.write(names[key], msg, t_ns)
-                count += 1
-            in_msg.header.stamp = stamp(t_ns)
-            in_msg.vector.z = float(profile.rate(t))
-            writer.write(in_topic, in_msg, t_ns)
-            count += 1
+            params = core.params
+            block.add("imu", t_ns, imu_row(sample, float(params["imu.unmeasured_axis_variance"]),
+                                           float(params["imu.angular_velocity_variance"])))
+            if resonator_due.due(t_ns):
+                for key, row in state_rows(sample, core.state).items():
+                    block.add(key, t_ns, row)
+            block.add("angular_rate", t_ns, (0.0, 0.0, float(profile.rate(t))))
             if k > 0 and t_ns // NS > int(round((k - 1) * period_ns)) // NS:
+                count += write_block()
                 health = core.health(sample)
                 msg = diagnostics_message(t_ns, health.level, health.message,
                                           _diagnostic_values(core, sample, k + 1))
@@ -257,6 +278,7 @@ def write_batch_bag(path: str | Path, params: Mapping[str, object], profile: Rat
                 writer.flush()        # one chunk per simulated second, as the node's recorder
             if progress is not None:
                 progress(t)
+        count += write_block()
     finally:
         writer.close()
     size = sum(p.stat().st_size for p in Path(writer.path).iterdir() if p.is_file())

@@ -41,3 +41,11 @@ class BagClosedError(RecordingError):
 
 class RecoveryError(RecordingError):
     """A bag directory cannot be recovered (not a crashed bag, no readable MCAP, ...)."""
+
+
+class BagCompleteError(RecoveryError):
+    """Recovery was asked for a complete bag (it has a ``metadata.yaml``): nothing to do."""
+
+
+class DiskFullError(RecordingError):
+    """A chunk did not fit on the disk; the bag was closed with everything before it."""

@@ -1,9 +1,8 @@
-"""QoS profiles as rosbag2 (Jazzy, metadata version 9) serialises them.
+"""Offered QoS profiles of bag topics (rosbag2 Jazzy, metadata version 9 names).
 
-rosbag2 stores the offered QoS of every topic twice: as the YAML string in the MCAP channel
-metadata key ``offered_qos_profiles`` and as a YAML list in ``metadata.yaml``. Readers such as
-``rosbags`` match a channel to its ``metadata.yaml`` entry on the *parsed* profiles, so both are
-produced here from one :class:`QosProfile` (a mismatch makes rosbags return no messages).
+rosbag2 stores the offered QoS of every topic in the MCAP channel metadata and in
+``metadata.yaml``; rosbags' Writer serialises both from the ``rosbags.interfaces.Qos`` that
+:meth:`QosProfile.to_rosbags` gives.
 
 Durations are ``(sec, nsec)`` pairs; ``(9223372036, 854775807)`` is ``RMW_DURATION_INFINITE``,
 which is what a Jazzy publisher with default deadline/lifespan/lease duration reports.
@@ -14,7 +13,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from ._yaml import dump
+from rosbags.interfaces import (
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
+
 from .errors import InvalidArgumentError
 
 #: ``RMW_DURATION_INFINITE`` as (sec, nsec).
@@ -85,6 +92,26 @@ class QosProfile:
         }
 
 
+    def to_rosbags(self) -> Qos:
+        """The same profile as ``rosbags.interfaces.Qos`` (what rosbags' Writer stores)."""
+        return Qos(QosHistory[self.history.upper()], self.depth,
+                   QosReliability[self.reliability.upper()],
+                   QosDurability[self.durability.upper()], QosTime(*self.deadline),
+                   QosTime(*self.lifespan), QosLiveliness[self.liveliness.upper()],
+                   QosTime(*self.liveliness_lease_duration),
+                   self.avoid_ros_namespace_conventions)
+
+    @classmethod
+    def from_rosbags(cls, qos: Qos) -> QosProfile:
+        """The profile of a ``rosbags.interfaces.Qos`` (e.g. parsed from a bag)."""
+        return cls(history=qos.history.name.lower(), depth=int(qos.depth),
+                   reliability=qos.reliability.name.lower(),
+                   durability=qos.durability.name.lower(), deadline=tuple(qos.deadline),
+                   lifespan=tuple(qos.lifespan), liveliness=qos.liveliness.name.lower(),
+                   liveliness_lease_duration=tuple(qos.liveliness_lease_duration),
+                   avoid_ros_namespace_conventions=bool(qos.avoid_ros_namespace_conventions))
+
+
 #: Named profiles accepted by ``BagWriter.add_topic(..., qos=NAME)``.
 #: ``reliable``: rclpy's default publisher QoS (reliable, volatile, keep_last 10).
 #: ``transient_local``: latched topics such as /tf_static (reliable, transient_local, keep_last 1,
@@ -107,9 +134,3 @@ def resolve_qos(qos: str | QosProfile) -> QosProfile:
         msg = f"unknown QoS preset {qos!r}; use one of {sorted(QOS_PRESETS)} or a QosProfile"
         raise InvalidArgumentError(msg) from None
 
-
-def qos_yaml(profiles: list[QosProfile]) -> str:
-    """Serialise offered profiles to the YAML string rosbag2 Jazzy puts in channel metadata."""
-    if not profiles:
-        return ""
-    return dump([p.as_dict() for p in profiles])

@@ -1,19 +1,22 @@
 """Recover a bag whose writer was killed: ``python -m mrig_sim.recording BAG_DIR``.
 
-A killed :class:`~mrig_sim.recording.BagWriter` leaves ``<bag>/<bag>_0.mcap`` without summary,
+A killed :class:`~mrig_sim.recording.BagWriter` leaves ``<bag>/<bag>.mcap`` without summary,
 footer or ``metadata.yaml``; the file holds every chunk that was complete when the process died
-(the writer never buffers finished chunks in user space), possibly followed by a torn record.
+(the writer hands each finished chunk to the OS), possibly followed by a torn record.
 
-:func:`recover_bag` reads the MCAP sequentially, record by record, checking each record's length
-against the bytes present and each chunk's CRC, and stops at the first incomplete or corrupt
-record. Everything before it (schemas, channels, messages, metadata, attachments) is rewritten
-into a complete, indexed MCAP; the original is kept as ``<bag>_0.mcap.truncated`` (a hard link
-taken before the atomic replace, so no state of the directory loses data), and ``metadata.yaml``
-is written. ``custom_data`` set on the writer is restored from the MCAP's
-``mrig_sim/custom_data`` records, plus ``recovered_from`` naming the kept file.
+:func:`recover_bag` reads the MCAP sequentially (record parsing of the ``mcap`` library),
+checking each record's length against the bytes present, decompressing each chunk (and checking
+its CRC where one is written; rosbags writes none), and stops at the first incomplete or
+corrupt record. The messages before it are rewritten with :class:`BagWriter` (rosbags) into a
+complete bag; the original is kept as ``<bag>.mcap.truncated`` (a hard link taken before the
+atomic replace, so no state of the directory loses data). ``custom_data`` is restored from
+``.custom_data.yaml`` (which the writer keeps while the bag is open), plus ``recovered_from``
+naming the kept file.
 
 If the MCAP turns out to be complete (the writer died after finishing it but before writing
-``metadata.yaml``) it is left untouched and only ``metadata.yaml`` is written.
+``metadata.yaml``) it is left untouched and ``metadata.yaml`` is written from the bag info the
+MCAP holds. A complete bag (with ``metadata.yaml``) is left alone: the command line says
+"nothing to do" and exits 0.
 """
 
 from __future__ import annotations
@@ -28,22 +31,28 @@ from io import BytesIO
 from pathlib import Path
 from typing import BinaryIO
 
+import yaml
+
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
-from mcap.records import Attachment, Channel, Chunk, Footer, Header, Message, Metadata, Schema
+from mcap.records import Channel, Chunk, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import breakup_chunk
+from rosbags.rosbag2.metadata import parse_qos
 
-from ._mcap_io import CUSTOM_DATA_RECORD, ROSBAG2_METADATA_RECORD, McapSink
-from .errors import RecoveryError
-from .metadata import (
+from .errors import BagCompleteError, RecordingError, RecoveryError
+from .qos import QosProfile
+from .typestore import TYPESTORE
+from .writer import (
+    CUSTOM_DATA_FILE,
     METADATA_FILENAME,
-    TopicSummary,
-    bag_info,
-    metadata_yaml,
-    serialized_metadata,
-    write_metadata_atomic,
+    BagWriter,
+    _fsync_path,
+    _write_atomic,
+    mcap_file_name,
 )
-from .writer import mcap_file_name
+
+#: MCAP metadata record in which rosbag2 (and rosbags) store the bag info on close
+ROSBAG2_METADATA_RECORD = "rosbag2"
 
 _MAGIC = b"\x89MCAP0\r\n"
 _TRUNCATED_SUFFIX = ".truncated"
@@ -61,9 +70,7 @@ class _Scan:
     schemas: dict[int, Schema] = field(default_factory=dict)
     channels: dict[int, Channel] = field(default_factory=dict)
     counts: dict[int, int] = field(default_factory=dict)
-    custom: dict[str, str] = field(default_factory=dict)
-    start: int | None = None
-    end: int | None = None
+    serialized_metadata: str = ""
     messages: int = 0
 
 
@@ -114,33 +121,26 @@ def _parse(record_type: type, body: bytes):
 class _Copier:
     """Receives the recovered records, writes them to ``sink`` (if any) and counts them."""
 
-    def __init__(self, scan: _Scan, sink: McapSink | None) -> None:
+    def __init__(self, scan: _Scan, sink: BagWriter | None) -> None:
         self.scan = scan
         self.sink = sink
-        self.schema_map: dict[int, int] = {}
-        self.channel_map: dict[int, int] = {}
+        self.topics: dict[int, str] = {}
 
     def schema(self, schema: Schema) -> None:
-        if schema.id in self.scan.schemas or schema.id == 0:
-            return
-        self.scan.schemas[schema.id] = schema
-        if self.sink is not None:
-            self.schema_map[schema.id] = self.sink.add_schema(
-                schema.name, schema.encoding, schema.data
-            )
+        if schema.id not in self.scan.schemas and schema.id != 0:
+            self.scan.schemas[schema.id] = schema
 
     def channel(self, channel: Channel) -> None:
         if channel.id in self.scan.channels:
             return
         self.scan.channels[channel.id] = channel
         self.scan.counts[channel.id] = 0
-        if self.sink is not None:
-            self.channel_map[channel.id] = self.sink.add_channel(
-                channel.topic,
-                channel.message_encoding,
-                self.schema_map.get(channel.schema_id, 0),
-                dict(channel.metadata),
-            )
+        schema = self.scan.schemas.get(channel.schema_id)
+        if self.sink is not None and schema is not None:
+            profiles = parse_qos(channel.metadata.get("offered_qos_profiles", ""))
+            qos = QosProfile.from_rosbags(profiles[0]) if profiles else "reliable"
+            self.sink.add_topic(channel.topic, schema.name, qos)
+            self.topics[channel.id] = channel.topic
 
     def message(self, message: Message) -> None:
         if message.channel_id not in self.scan.channels:
@@ -148,19 +148,31 @@ class _Copier:
         scan = self.scan
         scan.counts[message.channel_id] += 1
         scan.messages += 1
-        scan.start = message.log_time if scan.start is None else min(scan.start, message.log_time)
-        scan.end = message.log_time if scan.end is None else max(scan.end, message.log_time)
         if self.sink is not None:
-            self.sink.add_message(
-                self.channel_map[message.channel_id],
-                message.log_time,
-                message.publish_time,
-                message.data,
-                message.sequence,
-            )
+            self.sink.write_serialized(self.topics[message.channel_id], message.data,
+                                       message.log_time)
 
 
-def _scan_file(path: Path, sink: McapSink | None) -> _Scan:
+def _check_messages(records: list, scan: _Scan) -> None:
+    """Raise if a message of the chunk is not a well-formed CDR message of its channel's type.
+
+    rosbags writes no chunk CRC: this (and zstd's frame checks) is what tells a corrupt chunk
+    from a good one; a changed float inside a message goes unnoticed."""
+    schemas = dict(scan.schemas)
+    channels = dict(scan.channels)
+    for rec in records:
+        if isinstance(rec, Schema):
+            schemas[rec.id] = rec
+        elif isinstance(rec, Channel):
+            channels[rec.id] = rec
+        elif isinstance(rec, Message):
+            channel = channels.get(rec.channel_id)
+            schema = schemas.get(channel.schema_id) if channel is not None else None
+            if schema is not None and schema.name in TYPESTORE.fielddefs:
+                TYPESTORE.deserialize_cdr(rec.data, schema.name)   # strict: size must match
+
+
+def _scan_file(path: Path, sink: BagWriter | None) -> _Scan:
     scan = _Scan()
     copier = _Copier(scan, sink)
     size = path.stat().st_size
@@ -178,6 +190,7 @@ def _scan_file(path: Path, sink: McapSink | None) -> _Scan:
                 elif opcode == Opcode.CHUNK:
                     chunk: Chunk = _parse(Chunk, body)
                     records = breakup_chunk(chunk, validate_crc=True)
+                    _check_messages(records, scan)
                     if scan.compression is None:
                         scan.compression = chunk.compression or "none"
                     for rec in records:
@@ -189,18 +202,12 @@ def _scan_file(path: Path, sink: McapSink | None) -> _Scan:
                             copier.message(rec)
                 elif opcode == Opcode.METADATA:
                     meta: Metadata = _parse(Metadata, body)
-                    if meta.name == CUSTOM_DATA_RECORD:
-                        scan.custom.update(meta.metadata)
-                    elif meta.name != ROSBAG2_METADATA_RECORD and sink is not None:
-                        sink.add_metadata(meta.name, dict(meta.metadata))
-                elif opcode == Opcode.ATTACHMENT and sink is not None:
-                    att: Attachment = _parse(Attachment, body)
-                    sink.add_attachment(
-                        att.create_time, att.log_time, att.name, att.media_type, att.data
-                    )
+                    if meta.name == ROSBAG2_METADATA_RECORD:
+                        scan.serialized_metadata = meta.metadata.get("serialized_metadata", "")
                 elif opcode == Opcode.FOOTER:
                     _parse(Footer, body)
-                # DataEnd, indexes, statistics, summary offsets: rebuilt by the new writer.
+                # DataEnd, indexes, statistics, summary offsets, attachments: not rosbag2 data
+                # (rosbags' writer makes no attachments); rebuilt by the new writer.
             except Exception as exc:  # any parse error ends the valid prefix
                 scan.complete = False
                 scan.stop_reason = f"unreadable record (opcode 0x{opcode:02x}) at byte {pos}: {exc}"
@@ -223,21 +230,16 @@ def _find_mcap(bag_dir: Path) -> Path:
     raise RecoveryError(msg)
 
 
-def _topics(scan: _Scan) -> list[TopicSummary]:
-    topics = []
-    for cid, channel in scan.channels.items():
-        schema = scan.schemas.get(channel.schema_id)
-        topics.append(
-            TopicSummary(
-                name=channel.topic,
-                msg_type=schema.name if schema is not None else "",
-                offered_qos_profiles=channel.metadata.get("offered_qos_profiles", ""),
-                type_description_hash=channel.metadata.get("topic_type_hash", ""),
-                message_count=scan.counts.get(cid, 0),
-                serialization_format=channel.message_encoding,
-            )
-        )
-    return topics
+def _saved_custom_data(bag_dir: Path) -> dict[str, str]:
+    path = bag_dir / CUSTOM_DATA_FILE
+    if not path.is_file():
+        return {}
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+    except (OSError, yaml.YAMLError) as exc:
+        msg = f"{str(path)!r} is unreadable: {exc}"
+        raise RecoveryError(msg) from None
+    return {str(k): str(v) for k, v in data.items()}
 
 
 def recover_bag(path: str | Path) -> int:
@@ -250,8 +252,9 @@ def recover_bag(path: str | Path) -> int:
         Messages in the recovered bag (all messages of every complete chunk).
 
     Raises:
-        RecoveryError: ``metadata.yaml`` exists (the bag is complete), there is no single
-            ``.mcap``, it is not an MCAP file, or a previous ``.truncated`` copy is in the way.
+        BagCompleteError: ``metadata.yaml`` exists (the bag is complete, nothing to do).
+        RecoveryError: there is no single ``.mcap``, it is not an MCAP file, or a previous
+            ``.truncated`` copy is in the way.
     """
     bag_dir = Path(path)
     if not bag_dir.is_dir():
@@ -259,56 +262,54 @@ def recover_bag(path: str | Path) -> int:
         raise RecoveryError(msg)
     if (bag_dir / METADATA_FILENAME).exists():
         msg = f"{str(bag_dir)!r} has a {METADATA_FILENAME}: the bag is complete, nothing to do"
-        raise RecoveryError(msg)
+        raise BagCompleteError(msg)
     mcap_path = _find_mcap(bag_dir)
-
     probe = _scan_file(mcap_path, None)
-    custom = dict(probe.custom)
-    if probe.complete:
-        scan = probe
-    else:
-        kept = mcap_path.with_name(mcap_path.name + _TRUNCATED_SUFFIX)
-        if kept.exists():
-            msg = f"{str(kept)!r} exists already; move it away before recovering again"
-            raise RecoveryError(msg)
-        tmp = mcap_path.with_name(mcap_path.name + _TMP_SUFFIX)
-        tmp.unlink(missing_ok=True)  # left over by an interrupted recovery
-        sink = McapSink(tmp, compression=probe.compression or "zstd", chunk_size=1024 * 1024)
+    if probe.complete and probe.serialized_metadata:
+        # finished MCAP, killed before metadata.yaml: the MCAP holds the bag info already
+        info = yaml.safe_load(probe.serialized_metadata)
+        _write_atomic(bag_dir / METADATA_FILENAME,
+                      yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False))
+        (bag_dir / CUSTOM_DATA_FILE).unlink(missing_ok=True)
+        return probe.messages
+    kept = mcap_path.with_name(mcap_path.name + _TRUNCATED_SUFFIX)
+    if kept.exists():
+        msg = f"{str(kept)!r} exists already; move it away before recovering again"
+        raise RecoveryError(msg)
+    custom = _saved_custom_data(bag_dir)
+    custom["recovered_from"] = kept.name
+    work = bag_dir / _TMP_SUFFIX
+    shutil.rmtree(work, ignore_errors=True)       # left over by an interrupted recovery
+    work.mkdir()
+    try:
+        sink = BagWriter(work / bag_dir.name, custom_data=custom,
+                         compression="zstd" if probe.compression == "zstd" else "none")
         try:
             scan = _scan_file(mcap_path, sink)
-            custom = dict(scan.custom)
-            custom["recovered_from"] = kept.name
-            info = _info(mcap_path, scan, custom)
-            sink.add_metadata(CUSTOM_DATA_RECORD, custom)
-            sink.add_metadata(
-                ROSBAG2_METADATA_RECORD, {"serialized_metadata": serialized_metadata(info)}
-            )
-            sink.finish(fsync=True)
-        except BaseException:
-            sink.abort()
-            tmp.unlink(missing_ok=True)
-            raise
+        finally:
+            sink.close()
         try:
             os.link(mcap_path, kept)
         except OSError:
             shutil.copy2(mcap_path, kept)
-        os.replace(tmp, mcap_path)
-    write_metadata_atomic(bag_dir, metadata_yaml(_info(mcap_path, scan, custom)))
+        target = bag_dir / mcap_file_name(bag_dir)
+        os.replace(sink.mcap_path, target)
+        if mcap_path != target:
+            mcap_path.unlink()
+        os.replace(sink.path / METADATA_FILENAME, bag_dir / METADATA_FILENAME)
+        _fsync_path(bag_dir, directory=True)
+    except RecordingError as exc:
+        raise RecoveryError(f"cannot rewrite {str(mcap_path)!r}: {exc}") from exc
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    (bag_dir / CUSTOM_DATA_FILE).unlink(missing_ok=True)
     return scan.messages
 
 
-def _info(mcap_path: Path, scan: _Scan, custom: dict[str, str]) -> dict:
-    return bag_info(
-        relative_file=mcap_path.name,
-        topics=_topics(scan),
-        start_ns=scan.start,
-        end_ns=scan.end,
-        custom_data=custom,
-    )
-
-
 def main(argv: list[str] | None = None) -> int:
-    """Command line: recover each bag directory given; exit status 1 on any failure."""
+    """Command line: recover each bag directory given. Exit status 0 when every bag is
+    complete afterwards (a bag that was complete already is reported, not an error), 1 on
+    any failure."""
     parser = argparse.ArgumentParser(
         prog="python -m mrig_sim.recording",
         description="Recover rosbag2 (MCAP) bags whose writer was killed.",
@@ -319,6 +320,8 @@ def main(argv: list[str] | None = None) -> int:
     for bag in args.bags:
         try:
             count = recover_bag(bag)
+        except BagCompleteError as exc:
+            print(f"{bag}: {exc}")
         except RecoveryError as exc:
             print(f"{bag}: {exc}", file=sys.stderr)
             status = 1

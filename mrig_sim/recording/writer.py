@@ -1,105 +1,140 @@
-"""Rosbag2 bag writer (MCAP storage, ROS 2 CDR, ros2msg schemas); no ROS graph needed."""
+"""Rosbag2 bag writer on ``rosbags``' rosbag2 Writer (MCAP storage, typestore CDR).
+
+What rosbags' Writer does not do, and the little done here instead:
+
+* **Chunk boundaries and durability.** rosbags' MCAP storage closes a chunk only at 1 MiB (and
+  keeps it in a buffered file). :class:`BagWriter` holds the messages of the chunk in progress
+  itself and hands them to rosbags at :meth:`BagWriter.flush` (or after ``chunk_size`` bytes),
+  then ends the chunk with the storage's ``close_chunk()`` and flushes its file object
+  (``storage.bio``) to the OS: after a SIGKILL every finished chunk is on disk.
+* **custom_data after a crash.** rosbags writes ``custom_data`` only on close. It is also kept
+  in ``<bag>/.custom_data.yaml`` (pyyaml, replaced atomically whenever it changes, deleted
+  after ``metadata.yaml`` is written), where :func:`~mrig_sim.recording.recover_bag` finds it.
+* **A full disk.** Before a chunk is written the free space of the bag's file system is checked
+  against the chunk plus what closing the bag needs (summary, ``metadata.yaml``, a margin). If
+  it does not fit, the chunk is dropped, the bag is closed with everything before it (a
+  complete bag) and :class:`DiskFullError` is raised.
+
+Not available from rosbags' MCAP storage (0.11): lz4 chunks (zstd or none only), chunk CRCs
+(written as 0: a torn chunk is still detected by its length, a flipped bit in an uncompressed
+chunk is not), the ``topic_type_hash`` channel metadata key and message sequence numbers
+(rosbag2 readers take the hash from ``metadata.yaml``); ``ros_distro`` reads ``rosbags``.
+The storage file is ``<bag>/<bag>.mcap`` (rosbag2 itself writes ``<bag>_0.mcap``).
+
+Determinism: no wall-clock value is written anywhere; identical calls give a byte-identical
+``.mcap`` and ``metadata.yaml`` (for the same bag directory name and library versions).
+"""
 
 from __future__ import annotations
 
+import os
 import threading
-import warnings
-from dataclasses import dataclass
+from numbers import Integral
 from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-from .cdr import CdrLayout, CdrLayoutError
-from ._mcap_io import CUSTOM_DATA_RECORD, ROSBAG2_METADATA_RECORD, McapSink, compression_type
+import yaml
+from rosbags.rosbag2 import Writer
+from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlugin
+
 from .errors import (
     BagClosedError,
     BagExistsError,
+    DiskFullError,
     InvalidArgumentError,
     MessageTypeMismatchError,
+    RecordingError,
     TopicConflictError,
     UnknownTopicError,
 )
-from .metadata import (
-    TopicSummary,
-    bag_info,
-    metadata_yaml,
-    serialized_metadata,
-    write_metadata_atomic,
+from .qos import QosProfile, resolve_qos
+from .typestore import (
+    TYPESTORE,
+    message_definition,
+    normalize_type_name,
+    rclpy_to_cdr,
+    rclpy_type_name,
 )
-from .qos import QosProfile, qos_yaml, resolve_qos
-from .schema import get_message_definition
 
-#: Message encoding of every channel.
-MESSAGE_ENCODING = "cdr"
-_MAX_TIME = 2**64 - 1
+_MAX_TIME = 2**63 - 1
+#: largest chunk_size: rosbags' storage closes a chunk by itself above 1 MiB
+MAX_CHUNK_SIZE = 512 * 1024
+#: file next to the MCAP holding custom_data while the bag is open
+CUSTOM_DATA_FILE = ".custom_data.yaml"
+METADATA_FILENAME = "metadata.yaml"
+#: bytes per message record in an MCAP chunk besides the payload (opcode, length, header)
+_RECORD_OVERHEAD = 31
+#: free bytes kept besides the estimate of what closing the bag writes
+FREE_SPACE_MARGIN = 64 * 1024
+COMPRESSIONS = ("zstd", "none")
 
 
 def mcap_file_name(bag_dir: Path) -> str:
-    """Name of the (single) storage file of a bag directory: ``<dirname>_0.mcap``."""
-    return f"{bag_dir.name}_0.mcap"
+    """Name of the storage file of a bag directory (rosbags: ``<dirname>.mcap``)."""
+    return f"{Path(bag_dir).name}.mcap"
 
 
 def unique_bag_path(path: str | Path) -> Path:
     """Return ``path`` if nothing exists there, else the first free ``path_1``, ``path_2``, ...
 
-    Only a hint (another process may take the name before it is used); use
-    :meth:`BagWriter.create_unique` to pick a name and create the bag atomically.
+    Only a hint (another process may take the name first); :meth:`BagWriter.create_unique`
+    picks a name and creates the bag race free.
     """
     base = Path(path)
-    if not base.exists():
+    if not base.exists() and not base.is_symlink():
         return base
     index = 1
     while True:
         candidate = base.with_name(f"{base.name}_{index}")
-        if not candidate.exists():
+        if not candidate.exists() and not candidate.is_symlink():
             return candidate
         index += 1
 
 
-@dataclass
-class _Topic:
-    summary: TopicSummary
-    channel_id: int
-    qos: QosProfile
-    layout: CdrLayout | None
-    next_sequence: int = 1
-    warned: bool = False
+def free_bytes(path: Path) -> int:
+    """Bytes available to this (unprivileged) process on the file system of ``path``."""
+    st = os.statvfs(path)
+    return int(st.f_bavail) * int(st.f_frsize)
 
 
-def _message_type_name(message: Any) -> str | None:
-    """``package/msg/Type`` of an rclpy message object (None if it does not look like one)."""
-    cls = type(message)
-    module = getattr(cls, "__module__", "")
-    parts = module.split(".")
-    if len(parts) >= 2 and parts[1] in ("msg", "srv", "action"):
-        return f"{parts[0]}/{parts[1]}/{cls.__name__}"
-    return None
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with tmp.open("w", encoding="utf-8") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def _fsync_path(path: Path, directory: bool = False) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY | (os.O_DIRECTORY if directory else 0))
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
 
 
 class BagWriter:
-    """Write a rosbag2 bag directory: ``<path>/<name>_0.mcap`` plus ``metadata.yaml``.
+    """Write a rosbag2 bag directory ``<path>/`` (``<name>.mcap`` + ``metadata.yaml``).
 
-    The directory is created here and must not exist (:class:`BagExistsError`). Messages are
-    ROS 2 CDR (``rclpy.serialization.serialize_message``); log time = publish time = the given
-    timestamp (ns). The result is read by ``ros2 bag``, ``rosbags`` and ``mcap``.
-
-    Durability: chunks are written through to the OS as soon as they are complete (after at
-    most ``chunk_size`` bytes of messages) or when :meth:`flush` is called. After a crash
-    (SIGKILL, power loss after an fsync) the MCAP holds every complete chunk, and
-    :func:`mrig_sim.recording.recover_bag` turns the directory into a complete bag.
-
-    Thread safety: all methods take an internal lock; serialisation happens outside it.
-
-    Determinism: identical calls give a byte-identical ``.mcap`` and ``metadata.yaml``, as long
-    as the bag directory name (it is in the embedded metadata) and the library versions match.
-    Messages are stored as canonical CDR (:mod:`mrig_sim.recording.cdr`): rclpy's serialiser
-    leaves uninitialised bytes in the padding, which would otherwise differ between runs.
+    The directory must not exist (:class:`BagExistsError`). Log time = publish time = the given
+    timestamp (ns). Messages are CDR with zeroed padding (rclpy messages are re-serialised
+    through the rosbags typestore). Read by ``ros2 bag``, ``rosbags`` and ``mcap``.
 
     Args:
         path: Bag directory to create (parents are created).
-        compression: Chunk compression, ``"zstd"`` (default), ``"lz4"`` or ``"none"``.
-        chunk_size: Uncompressed chunk size (bytes) at which a chunk is finished and written.
-        custom_data: Initial ``custom_data`` (str -> str), e.g. seed, parameters, version.
+        compression: Chunk compression, ``"zstd"`` (default) or ``"none"``.
+        chunk_size: Bytes of messages (uncompressed) after which a chunk is written
+            (at most :data:`MAX_CHUNK_SIZE`); :meth:`flush` ends one earlier.
+        custom_data: Initial ``custom_data`` (str -> str).
+
+    Thread safety: every method takes an internal lock.
 
     Example::
 
@@ -108,18 +143,16 @@ class BagWriter:
             bag.write("/imu", imu_msg, stamp_ns)
     """
 
-    def __init__(
-        self,
-        path: str | Path,
-        *,
-        compression: str = "zstd",
-        chunk_size: int = 256 * 1024,
-        custom_data: dict[str, str] | None = None,
-    ) -> None:
+    def __init__(self, path: str | Path, *, compression: str = "zstd",
+                 chunk_size: int = 256 * 1024,
+                 custom_data: dict[str, str] | None = None) -> None:
         bag_dir = Path(path)
-        compression_type(compression)
-        if not isinstance(chunk_size, int) or isinstance(chunk_size, bool) or chunk_size < 1:
-            msg = f"chunk_size must be a positive int (bytes), got {chunk_size!r}"
+        if compression not in COMPRESSIONS and compression != "":
+            msg = f"unknown compression {compression!r}; use one of {list(COMPRESSIONS)}"
+            raise InvalidArgumentError(msg)
+        if (not isinstance(chunk_size, int) or isinstance(chunk_size, bool)
+                or not 1 <= chunk_size <= MAX_CHUNK_SIZE):
+            msg = f"chunk_size must be an int in [1, {MAX_CHUNK_SIZE}] bytes, got {chunk_size!r}"
             raise InvalidArgumentError(msg)
         initial = dict(custom_data or {})
         for key, value in initial.items():
@@ -127,31 +160,35 @@ class BagWriter:
         if bag_dir.exists() or bag_dir.is_symlink():
             msg = f"bag path {str(bag_dir)!r} exists already; not overwriting"
             raise BagExistsError(msg)
+        bag_dir.parent.mkdir(parents=True, exist_ok=True)
+        self._bag = Writer(bag_dir, version=9, storage_plugin=StoragePlugin.MCAP)
+        if compression == "zstd":
+            self._bag.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         try:
-            bag_dir.mkdir(parents=True, exist_ok=False)
-        except FileExistsError:
-            msg = f"bag path {str(bag_dir)!r} exists already; not overwriting"
-            raise BagExistsError(msg) from None
-
+            self._bag.open()
+        except Exception as exc:  # rosbags' WriterError: the directory appeared meanwhile
+            if bag_dir.exists():
+                msg = f"bag path {str(bag_dir)!r} exists already; not overwriting"
+                raise BagExistsError(msg) from None
+            raise RecordingError(str(exc)) from exc
+        self._bag.storage.bio.flush()      # the MCAP header is on disk from the start
         self._lock = threading.RLock()
         self._path = bag_dir
-        self._mcap_path = bag_dir / mcap_file_name(bag_dir)
-        try:
-            self._sink = McapSink(self._mcap_path, compression=compression, chunk_size=chunk_size)
-        except BaseException:
-            self._mcap_path.unlink(missing_ok=True)
-            bag_dir.rmdir()  # created above, nothing else in it
-            raise
-        self._topics: dict[str, _Topic] = {}
-        self._schemas: dict[str, int] = {}
-        self._custom: dict[str, str] = {}
-        self._start: int | None = None
-        self._end: int | None = None
+        self._chunk_size = chunk_size
+        self._connections: dict[str, Any] = {}
+        self._qos: dict[str, QosProfile] = {}
+        self._pending: list[tuple[Any, int, bytes]] = []
+        self._pending_bytes = 0
+        self._schema_bytes = 0
+        self._chunks = 0
         self._count = 0
+        self._dropped = 0
         self._closed = False
+        self._full = False
+        self._custom: dict[str, str] = {}
         if initial:
             self._custom.update(initial)
-            self._sink.add_metadata(CUSTOM_DATA_RECORD, dict(initial))
+            self._save_custom()
 
     @classmethod
     def create_unique(cls, path: str | Path, **kwargs: Any) -> BagWriter:
@@ -163,7 +200,6 @@ class BagWriter:
                 continue
 
     # -- properties -------------------------------------------------------------------------
-
     @property
     def path(self) -> Path:
         """The bag directory."""
@@ -171,237 +207,238 @@ class BagWriter:
 
     @property
     def mcap_path(self) -> Path:
-        """The storage file ``<path>/<name>_0.mcap``."""
-        return self._mcap_path
+        """The storage file ``<path>/<name>.mcap``."""
+        return self._path / mcap_file_name(self._path)
 
     @property
     def message_count(self) -> int:
-        """Messages written so far."""
+        """Messages in the bag (written to it, or pending in the chunk in progress)."""
         return self._count
 
     @property
+    def dropped(self) -> int:
+        """Messages dropped because the disk was full."""
+        return self._dropped
+
+    @property
     def closed(self) -> bool:
-        """True after :meth:`close`."""
+        """True after :meth:`close` (or after a full disk closed the bag)."""
         return self._closed
+
+    @property
+    def disk_full(self) -> bool:
+        """True once a chunk did not fit on the disk (the bag was then closed)."""
+        return self._full
 
     @property
     def topics(self) -> dict[str, str]:
         """Registered topics, name -> message type."""
         with self._lock:
-            return {name: t.summary.msg_type for name, t in self._topics.items()}
+            return {name: c.msgtype for name, c in self._connections.items()}
 
     # -- writing ----------------------------------------------------------------------------
-
     def add_topic(self, topic: str, msg_type: str, qos: str | QosProfile = "reliable") -> None:
-        """Register a topic: MCAP schema (once per type) and channel.
+        """Register a topic (once per name; the same type and QoS again is a no-op).
 
         Args:
             topic: Fully qualified topic name, e.g. ``"/imu/data"``.
-            msg_type: ``package/msg/Type``, e.g. ``"sensor_msgs/msg/Imu"``.
+            msg_type: ``package/msg/Type`` (a type of the ROS 2 Jazzy typestore).
             qos: Offered QoS: ``"reliable"`` (reliable, volatile, keep_last 10; default),
-                ``"transient_local"`` (latched, keep_last 1, e.g. /tf_static),
-                ``"best_effort"`` (sensor data, keep_last 5) or a :class:`QosProfile`.
-
-        Registering the same topic again with the same type and QoS does nothing.
+                ``"transient_local"`` (keep_last 1), ``"best_effort"`` (keep_last 5) or a
+                :class:`QosProfile`.
 
         Raises:
-            UnknownMessageTypeError: No ``.msg`` for the type (or a dependency) is installed.
-            TopicConflictError: The topic exists with another type or QoS.
-            InvalidArgumentError: Malformed topic name, type name or QoS.
+            UnknownMessageTypeError, TopicConflictError, InvalidArgumentError.
         """
         if not isinstance(topic, str) or not topic.startswith("/") or len(topic) < 2:
             msg = f"topic must be a fully qualified name like '/imu', got {topic!r}"
             raise InvalidArgumentError(msg)
         profile = resolve_qos(qos)
-        definition = get_message_definition(msg_type)
+        text, rihs01 = message_definition(msg_type)
+        full = normalize_type_name(msg_type)
         with self._lock:
             self._check_open()
-            existing = self._topics.get(topic)
+            existing = self._connections.get(topic)
             if existing is not None:
-                if existing.summary.msg_type == definition.msg_type and existing.qos == profile:
+                if existing.msgtype == full and self._qos[topic] == profile:
                     return
-                msg = (
-                    f"topic {topic!r} is registered as {existing.summary.msg_type} "
-                    f"with {existing.qos}; cannot re-register as {definition.msg_type} "
-                    f"with {profile}"
-                )
+                msg = (f"topic {topic!r} is registered as {existing.msgtype} with "
+                       f"{self._qos[topic]}; cannot re-register as {full} with {profile}")
                 raise TopicConflictError(msg)
-            schema_id = self._schemas.get(definition.msg_type)
-            if schema_id is None:
-                schema_id = self._sink.add_schema(
-                    definition.msg_type, definition.encoding, definition.text.encode("utf-8")
-                )
-                self._schemas[definition.msg_type] = schema_id
-            qos_text = qos_yaml([profile])
-            channel_id = self._sink.add_channel(
-                topic,
-                MESSAGE_ENCODING,
-                schema_id,
-                {"offered_qos_profiles": qos_text, "topic_type_hash": definition.type_hash},
-            )
-            try:
-                layout: CdrLayout | None = CdrLayout(definition.msg_type, definition.text)
-            except CdrLayoutError:
-                layout = None  # e.g. wstring fields: bytes are stored as given
-            summary = TopicSummary(
-                name=topic,
-                msg_type=definition.msg_type,
-                offered_qos_profiles=qos_text,
-                type_description_hash=definition.type_hash,
-            )
-            self._topics[topic] = _Topic(
-                summary=summary, channel_id=channel_id, qos=profile, layout=layout
-            )
+            new_type = full not in {c.msgtype for c in self._connections.values()}
+            self._connections[topic] = self._bag.add_connection(
+                topic, full, msgdef=text, rihs01=rihs01,
+                offered_qos_profiles=[profile.to_rosbags()])
+            self._qos[topic] = profile
+            self._schema_bytes += 200 + len(topic) + (len(text) if new_type else 0)
 
     def write(self, topic: str, message: Any, timestamp_ns: int) -> None:
-        """Serialise an rclpy message (CDR) and append it to ``topic``.
-
-        Args:
-            topic: A topic registered with :meth:`add_topic`.
-            message: rclpy message instance of the topic's type.
-            timestamp_ns: Log/publish time, integer nanoseconds (ROS time: node clock).
+        """Append a message object (rclpy or rosbags typestore) to ``topic``.
 
         Raises:
             UnknownTopicError, MessageTypeMismatchError, BagClosedError, InvalidArgumentError.
         """
-        entry = self._topics.get(topic)
-        if entry is None:
-            self._check_open()
-            msg = f"topic {topic!r} was not added; call add_topic() first"
-            raise UnknownTopicError(msg)
-        actual = _message_type_name(message)
-        if actual != entry.summary.msg_type:
-            msg = (
-                f"message of type {actual or type(message).__name__} written to {topic!r}, "
-                f"which is registered as {entry.summary.msg_type}"
-            )
+        conn = self._connection(topic)
+        actual = getattr(message, "__msgtype__", None) or rclpy_type_name(message)
+        if actual != conn.msgtype:
+            msg = (f"message of type {actual or type(message).__name__} written to {topic!r}, "
+                   f"which is registered as {conn.msgtype}")
             raise MessageTypeMismatchError(msg)
-        from rclpy.serialization import serialize_message  # lazy: rclpy only needed here
-
-        self._write(topic, serialize_message(message), timestamp_ns, strict=False)
+        if hasattr(message, "__msgtype__"):
+            data = bytes(TYPESTORE.serialize_cdr(message, conn.msgtype))
+        else:
+            data = rclpy_to_cdr(message, conn.msgtype)
+        self.write_many(topic, [data], [timestamp_ns])
 
     def write_serialized(self, topic: str, data: bytes, timestamp_ns: int) -> None:
-        """Append serialised CDR bytes (little endian) to ``topic`` at ``timestamp_ns`` (ns).
-
-        The bytes are stored in canonical form (padding zeroed, trailing bytes removed; see
-        :mod:`mrig_sim.recording.cdr`).
-
-        Raises:
-            CdrLayoutError: ``data`` is not a CDR message of the topic's type.
-            UnknownTopicError, BagClosedError, InvalidArgumentError.
-        """
-        self._write(topic, data, timestamp_ns, strict=True)
-
-    def _write(self, topic: str, data: bytes, timestamp_ns: int, *, strict: bool) -> None:
-        if isinstance(timestamp_ns, bool) or not isinstance(timestamp_ns, int):
-            msg = f"timestamp_ns must be an int (nanoseconds), got {timestamp_ns!r}"
-            raise InvalidArgumentError(msg)
-        if not 0 <= timestamp_ns <= _MAX_TIME:
-            msg = f"timestamp_ns {timestamp_ns} is outside [0, 2**64)"
-            raise InvalidArgumentError(msg)
+        """Append CDR bytes (little endian, zeroed padding, e.g. from
+        :mod:`~mrig_sim.recording.payloads`) to ``topic``; stored as given."""
         if not isinstance(data, (bytes, bytearray, memoryview)):
             msg = f"data must be bytes, got {type(data).__name__}"
             raise InvalidArgumentError(msg)
-        entry = self._topics.get(topic)
-        if entry is None:
-            self._check_open()
-            msg = f"topic {topic!r} was not added; call add_topic() first"
-            raise UnknownTopicError(msg)
-        payload = bytes(data)
-        if entry.layout is not None:
-            try:
-                payload = entry.layout.canonicalize(payload)
-            except CdrLayoutError as exc:
-                if strict:
-                    raise
-                if not entry.warned:
-                    entry.warned = True
-                    warnings.warn(
-                        f"{topic}: storing CDR as produced by rclpy ({exc})",
-                        RuntimeWarning,
-                        stacklevel=3,
-                    )
+        self.write_many(topic, [bytes(data)], [timestamp_ns])
+
+    def write_many(self, topic: str, payloads: list[bytes], timestamps_ns) -> None:
+        """Append many CDR payloads to ``topic`` (one lock; timestamps int ns, same length).
+
+        Raises:
+            DiskFullError: a chunk did not fit on the disk (the bag is closed; see the module
+                docstring). UnknownTopicError, BagClosedError, InvalidArgumentError.
+        """
+        conn = self._connection(topic)
+        stamps = list(timestamps_ns)
+        if not all(isinstance(t, Integral) and not isinstance(t, bool) for t in stamps):
+            msg = f"timestamps must be int nanoseconds, got {stamps[:3]!r}"
+            raise InvalidArgumentError(msg)
+        stamps = [int(t) for t in stamps]
+        if len(stamps) != len(payloads):
+            msg = f"{len(payloads)} payloads but {len(stamps)} timestamps"
+            raise InvalidArgumentError(msg)
+        if stamps and not (0 <= min(stamps) and max(stamps) <= _MAX_TIME):
+            msg = f"timestamps must be in [0, 2**63) ns, got {min(stamps)}..{max(stamps)}"
+            raise InvalidArgumentError(msg)
         with self._lock:
             self._check_open()
-            self._sink.add_message(
-                entry.channel_id, timestamp_ns, timestamp_ns, payload, entry.next_sequence
-            )
-            entry.next_sequence += 1
-            entry.summary.message_count += 1
-            self._count += 1
-            self._start = timestamp_ns if self._start is None else min(self._start, timestamp_ns)
-            self._end = timestamp_ns if self._end is None else max(self._end, timestamp_ns)
+            pending = self._pending
+            size = 0
+            for t, data in zip(stamps, payloads):
+                pending.append((conn, t, data))
+                size += len(data) + _RECORD_OVERHEAD
+            self._pending_bytes += size
+            self._count += len(stamps)
+            if self._pending_bytes >= self._chunk_size:
+                self._write_chunk()
 
     def set_custom_data(self, key: str, value: str) -> None:
-        """Set one ``custom_data`` entry (str -> str) of ``metadata.yaml``.
-
-        The entry is also written to the MCAP at once (metadata record
-        ``mrig_sim/custom_data``) so that :func:`recover_bag` restores it after a crash.
-        """
+        """Set one ``custom_data`` entry (str -> str); kept for recovery at once."""
         _check_custom(key, value)
         with self._lock:
             self._check_open()
             self._custom[key] = value
-            self._sink.add_metadata(CUSTOM_DATA_RECORD, {key: value})
+            self._save_custom()
 
     def flush(self, fsync: bool = False) -> None:
-        """Finish the chunk in progress and hand it to the OS (a no-op if it has no messages).
+        """End the chunk in progress and hand it to the OS (no-op without messages).
 
-        After ``flush()`` every message written so far survives a SIGKILL of this process;
-        with ``fsync=True`` it also survives a power loss. Each flush ends a chunk, so flushing
-        very often lowers the compression ratio (flush e.g. once a second, not per message).
+        After ``flush()`` every message written so far survives a SIGKILL; with ``fsync=True``
+        also a power loss. Flush e.g. once a second, not per message (each flush is a chunk).
+
+        Raises:
+            DiskFullError: the chunk did not fit (the bag is then closed without it).
         """
         with self._lock:
             self._check_open()
-            self._sink.flush(fsync=fsync)
+            self._write_chunk()
+            if fsync:
+                os.fsync(self._bag.storage.bio.fileno())
 
     def close(self) -> None:
-        """Finish the MCAP (summary, indexes, footer), fsync it and write ``metadata.yaml``.
+        """Write the last chunk, the MCAP summary and ``metadata.yaml``; fsync. Idempotent.
 
-        Idempotent. ``metadata.yaml`` is written last and atomically, so its presence means
-        the bag is complete.
+        ``metadata.yaml`` is written last and atomically: its presence means the bag is
+        complete. On a full disk the last chunk is dropped (:attr:`dropped`) and the bag is
+        closed without it; no exception.
         """
         with self._lock:
             if self._closed:
                 return
-            self._closed = True
-            info = self._bag_info()
             try:
-                self._sink.add_metadata(
-                    ROSBAG2_METADATA_RECORD, {"serialized_metadata": serialized_metadata(info)}
-                )
-                self._sink.finish(fsync=True)
-            except BaseException:
-                self._sink.abort()
-                raise
-            write_metadata_atomic(self._path, metadata_yaml(info))
+                self._write_chunk()
+            except DiskFullError:
+                return                   # closed by _write_chunk
+            self._finish()
 
     def __enter__(self) -> BagWriter:
         return self
 
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
         self.close()
 
     # -- internals --------------------------------------------------------------------------
+    def _connection(self, topic: str):
+        conn = self._connections.get(topic)
+        if conn is None:
+            self._check_open()
+            msg = f"topic {topic!r} was not added; call add_topic() first"
+            raise UnknownTopicError(msg)
+        return conn
 
     def _check_open(self) -> None:
         if self._closed:
             msg = f"bag {str(self._path)!r} is closed"
             raise BagClosedError(msg)
 
-    def _bag_info(self) -> dict[str, Any]:
-        return bag_info(
-            relative_file=self._mcap_path.name,
-            topics=[t.summary for t in self._topics.values()],
-            start_ns=self._start,
-            end_ns=self._end,
-            custom_data=self._custom,
-        )
+    def _closing_bytes(self) -> int:
+        """Upper estimate of what closing writes: summary, metadata record and file."""
+        custom = sum(len(k) + len(v) + 8 for k, v in self._custom.items())
+        topics = 700 * max(1, len(self._connections))
+        return (self._schema_bytes + 120 * (self._chunks + 1) + 2 * (custom + topics)
+                + FREE_SPACE_MARGIN)
+
+    def _write_chunk(self) -> None:
+        if not self._pending:
+            return
+        pending, self._pending = self._pending, []
+        size, self._pending_bytes = self._pending_bytes, 0
+        # zstd never grows a chunk by more than a few bytes per 128 KiB block
+        need = size + size // 64 + 1024 + self._closing_bytes()
+        available = free_bytes(self._path)
+        if available < need:
+            self._full = True
+            self._dropped += len(pending)
+            self._count -= len(pending)
+            self._finish()
+            msg = (f"disk full at {str(self._path)!r}: {available} bytes free, a chunk of "
+                   f"{size} bytes and closing the bag need {need}; the bag was closed with "
+                   f"{self._count} messages, {len(pending)} dropped")
+            raise DiskFullError(msg)
+        bag = self._bag
+        for conn, t, data in pending:
+            bag.write(conn, t, data)
+        storage = bag.storage
+        storage.close_chunk()
+        storage.bio.flush()
+        self._chunks += 1
+
+    def _finish(self) -> None:
+        self._closed = True
+        for key, value in self._custom.items():
+            self._bag.set_custom_data(key, value)
+        try:
+            self._bag.close()
+        except BaseException:
+            self._bag.abort()
+            raise
+        mcap = self.mcap_path
+        _fsync_path(mcap)
+        _fsync_path(self._path / METADATA_FILENAME)
+        (self._path / CUSTOM_DATA_FILE).unlink(missing_ok=True)
+        _fsync_path(self._path, directory=True)
+
+    def _save_custom(self) -> None:
+        _write_atomic(self._path / CUSTOM_DATA_FILE,
+                      yaml.safe_dump(self._custom, sort_keys=True, allow_unicode=True))
 
     def __repr__(self) -> str:
         state = "closed" if self._closed else "open"
