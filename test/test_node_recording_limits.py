@@ -148,8 +148,10 @@ def test_full_disk_while_recording(tmp_path):
         stamps = [ts for conn, ts, _ in reader.messages() if conn.topic == "/imu"]
     assert n_imu == len(stamps) > 500
     assert stamps == sorted(stamps)
-    # the bag is a prefix of the run: 1 ms apart without a hole (no chunk lost inside)
-    gaps = [b - a for a, b in zip(stamps, stamps[1:])]
-    assert max(gaps) < 200_000_000
+    # the bag is a prefix of the published stream (no chunk lost inside): from the first Imu
+    # the probe received on, bag and probe agree stamp for stamp
+    seen = [_stamp_ns(m) for _, m in probe.messages["imu"]]
+    overlap = [t for t in stamps if t >= seen[0]]
+    assert len(overlap) > 100 and overlap == seen[:len(overlap)]
     with (bag / "bag.mcap").open("rb") as stream:
         assert make_reader(stream).get_summary() is not None
