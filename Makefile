@@ -4,7 +4,8 @@
 #   make demo    run the main job ($(DEMO_CMD)) in a loopback-only network namespace
 #   make test    ruff + the whole pytest suite in a loopback-only network namespace
 #   make lint    ruff check .
-#   make bench   run bench/*.py (each in a loopback-only network namespace)
+#   make bench   run bench/bench_*.py (each in a loopback-only network namespace)
+#   make bench-peer  create bench/.venv-peer with x-io's imusim (the speed benchmark's peer)
 #   make clean   remove build products and caches (keeps .venv); `make distclean` also .venv
 
 SHELL := /bin/bash
@@ -21,7 +22,7 @@ NETNS := tools/netns_run.sh
 # The main job of `make demo`; change it here (or `make demo DEMO_CMD='...'`).
 DEMO_CMD ?= tools/demo.sh
 
-.PHONY: help setup share-links demo test lint bench clean distclean
+.PHONY: help setup share-links demo test lint bench bench-peer clean distclean
 
 help:
 	@sed -n 's/^#   make /make /p' $(firstword $(MAKEFILE_LIST))
@@ -59,8 +60,17 @@ test: setup
 lint: setup
 	$(VBIN)/ruff check .
 
-bench: setup
-	@shopt -s nullglob; scripts=(bench/*.py); \
+# The peer of bench/bench_speed.py lives in its own venv: mrig_sim never depends on it.
+PEER_VENV := bench/.venv-peer
+$(PEER_VENV)/.stamp:
+	$(PYTHON) -m venv $(PEER_VENV)
+	$(PEER_VENV)/bin/python -m pip --disable-pip-version-check install -q imusim numpy scipy matplotlib
+	@touch $@
+
+bench-peer: $(PEER_VENV)/.stamp
+
+bench: setup bench-peer
+	@shopt -s nullglob; scripts=(bench/bench_*.py); \
 	if [ $${#scripts[@]} -eq 0 ]; then echo "bench: no bench/*.py scripts"; exit 0; fi; \
 	for f in "$${scripts[@]}"; do \
 	    echo "== $$f"; \
@@ -72,4 +82,4 @@ clean:
 	find . -path ./$(VENV) -prune -o -name __pycache__ -type d -prune -exec rm -rf {} +
 
 distclean: clean
-	rm -rf $(VENV)
+	rm -rf $(VENV) $(PEER_VENV)

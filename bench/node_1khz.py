@@ -10,7 +10,9 @@ and ``/diagnostics`` from this process for ``--seconds``, and prints:
   receive times here (end to end);
 * loss: received vs expected (rate x window) and vs the count the node itself reports
   (``imu published`` in two /diagnostics statuses: messages stamped between them);
-* ratios against the targets (25 % of a core, zero loss, 1/rate interval). No pass/fail.
+* ratios against the targets (20 % of a core, zero loss, 1/rate interval). No pass/fail.
+
+:func:`measure` returns the same numbers (``bench/bench_speed.py`` uses it).
 """
 
 from __future__ import annotations
@@ -36,45 +38,35 @@ from mrig_sim.node.harness import (  # noqa: E402
     write_params_file,
 )
 
-CPU_TARGET = 25.0   # % of one core
+CPU_TARGET = 20.0   # % of one core (issue 11: < 20 % with only the Imu subscribed)
 
 
 def _stamp_ns(msg) -> int:
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--rate", type=float, default=1000.0, help="publish_rate [Hz]")
-    ap.add_argument("--seconds", type=float, default=10.0, help="measurement window [s]")
-    ap.add_argument("--warmup", type=float, default=2.0, help="seconds before measuring")
-    ap.add_argument("--record", action="store_true", help="also record a bag (recording.*)")
-    ap.add_argument("--executor", choices=("events", "single"), default="events",
-                    help="the node's executor (mrig_gyro_node --executor)")
-    ap.add_argument("--state", action="store_true",
-                    help="also subscribe to the four resonator/* topics")
-    args = ap.parse_args(argv)
+def measure(rate: float = 1000.0, seconds: float = 10.0, warmup: float = 2.0,
+            record: bool = False, executor: str = "events", state: bool = False) -> dict:
+    """Run the node and measure it (see the module docstring); returns the numbers."""
     require_netns()
-
     with tempfile.TemporaryDirectory(prefix="mrig_bench_") as tmp:
-        values = {"publish_rate": args.rate, "rate_input.source": "profile",
-                  "rate_input.profile": "sine:0.5,0.2", "recording.enabled": args.record,
+        values = {"publish_rate": rate, "rate_input.source": "profile",
+                  "rate_input.profile": "sine:0.5,0.2", "recording.enabled": record,
                   "recording.path": str(Path(tmp) / "bag")}
         params = write_params_file(Path(tmp) / "params.yaml", values)
         topics = ["imu", "diagnostics"]
-        if args.state:
+        if state:
             topics += ["orbit", "pattern", "rate", "amplitudes"]
         probe = Probe(topics=topics, depth=20000)
-        proc = NodeProcess(params, cwd=tmp, env={"MRIG_GYRO_EXECUTOR": args.executor})
+        proc = NodeProcess(params, cwd=tmp, env={"MRIG_GYRO_EXECUTOR": executor})
         try:
             if not probe.wait_until(lambda: len(probe.messages["imu"]) > 0, 30.0):
                 print(proc.output(), file=sys.stderr)
-                print("bench: the node did not publish", file=sys.stderr)
-                return 1
-            time.sleep(args.warmup)
+                raise RuntimeError("bench: the node did not publish")
+            time.sleep(warmup)
             n0, d0 = len(probe.messages["imu"]), len(probe.messages["diagnostics"])
             c0, w0 = cpu_seconds(proc.pid), time.monotonic()
-            time.sleep(args.seconds)
+            time.sleep(seconds)
             c1, w1 = cpu_seconds(proc.pid), time.monotonic()
             n1 = len(probe.messages["imu"])
             time.sleep(0.2)
@@ -89,23 +81,48 @@ def main(argv=None) -> int:
     cpu_pct = 100.0 * (c1 - c0) / window
     recv = np.array([t for t, _ in imus])
     stamps = np.array([stamp_seconds(m) for _, m in imus])
-    period = 1.0 / args.rate
-    d_stamp, d_recv = np.diff(stamps), np.diff(recv)
-    expected = window * args.rate
-    received = len(imus)
-
+    expected = window * rate
     # node-reported count between two diagnostics inside the run
     reported = seen = None
     counts = []
+    dropped = 0
     for d in diags:
         kv = {k.key: k.value for k in d.status[0].values}
         if "imu published" in kv:
             counts.append((_stamp_ns(d), int(kv["imu published"])))
+        dropped = int(kv.get("recording dropped", dropped))
     if len(counts) >= 2:
         (s_a, n_a), (s_b, n_b) = counts[0], counts[-1]
         reported = n_b - n_a
         seen = sum(1 for m in all_imu if s_a < _stamp_ns(m) <= s_b)
+    return {"rate": rate, "window": window, "cpu_pct": cpu_pct, "d_stamp": np.diff(stamps),
+            "d_recv": np.diff(recv), "expected": expected, "received": len(imus),
+            "reported": reported, "seen": seen, "topics": topics, "record": record,
+            "executor": executor, "recording_dropped": dropped}
 
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rate", type=float, default=1000.0, help="publish_rate [Hz]")
+    ap.add_argument("--seconds", type=float, default=10.0, help="measurement window [s]")
+    ap.add_argument("--warmup", type=float, default=2.0, help="seconds before measuring")
+    ap.add_argument("--record", action="store_true", help="also record a bag (recording.*)")
+    ap.add_argument("--executor", choices=("events", "single"), default="events",
+                    help="the node's executor (mrig_gyro_node --executor)")
+    ap.add_argument("--state", action="store_true",
+                    help="also subscribe to the four resonator/* topics")
+    args = ap.parse_args(argv)
+    require_netns()
+    try:
+        r = measure(args.rate, args.seconds, args.warmup, args.record, args.executor,
+                    args.state)
+    except RuntimeError as exc:
+        print(exc, file=sys.stderr)
+        return 1
+    window, cpu_pct, topics = r["window"], r["cpu_pct"], r["topics"]
+    d_stamp, d_recv, expected = r["d_stamp"], r["d_recv"], r["expected"]
+    received, reported, seen = r["received"], r["reported"], r["seen"]
+    period = 1.0 / args.rate
     print(f"mrig_gyro at publish_rate {args.rate:g} Hz, window {window:.2f} s, "
           f"{args.executor} executor, subscribed: {', '.join(topics)}"
           f"{', recording' if args.record else ''} "

@@ -20,7 +20,8 @@ Topics (names relative to the node namespace unless absolute; copy into the READ
 | `/diagnostics` | `diagnostic_msgs/msg/DiagnosticArray` | reliable, 10 | 1 Hz, one status `mrig_gyro: resonator` (OK / WARN / ERROR + key-values) |
 | `angular_rate` (in) | per `rate_input.type` | best effort, 5 | true body rate about +z [rad/s] |
 
-All state topics share the Imu's stamp and `frame_id`; they are published every step.
+All state topics share the Imu's stamp and `frame_id`; they are published at
+`resonator_topics_rate` (:class:`RateDecimator`), the Imu every step.
 
 Subscribed: ``angular_rate`` (type from ``rate_input.type``: ``geometry_msgs/msg/Vector3Stamped``
 vector.z, ``geometry_msgs/msg/TwistStamped`` twist.angular.z, ``sensor_msgs/msg/Imu``
