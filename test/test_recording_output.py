@@ -212,3 +212,40 @@ def test_full_disk_closes_the_bag_with_what_fits(tmp_path):
     assert info["message_count"] == res["written"]
     with pytest.raises(RecordingError, match="complete"):
         recover_bag(bag)
+
+
+def test_recorder_never_waits_for_a_stalled_writer(tmp_path):
+    """While the bag writer is stalled (its lock held, as a hung disk would), record_step and
+    flush return at once; the bounded queue drops whole blocks and counts them; afterwards
+    the bag holds exactly the steps that were not dropped."""
+    import threading  # noqa: PLC0415
+
+    from mrig_sim.node import recorder as recorder_mod  # noqa: PLC0415
+
+    names = {key: qualified(spec.name) for key, spec in TOPICS.items()}
+    rec = NodeRecorder.open(str(tmp_path / "bag"), ParameterSet({}), names, "/mrig_gyro", 0)
+    imu = tuple(float(i) for i in range(37))
+    state = {"orbit": (1.0, 2.0, 3.0), "pattern": (4.0, 5.0, 6.0), "rate": (7.0, 8.0, 9.0),
+             "amplitudes": (0.1, 0.2, 0.3, 0.4)}
+    steps = recorder_mod.BLOCK_STEPS * (recorder_mod.QUEUE_ITEMS + 50)
+    done = threading.Event()
+
+    def produce():
+        for k in range(steps):
+            rec.record_step(1_000_000 * (k + 1), "imu_link", imu, state if k % 10 == 0 else None)
+        rec.flush()
+        done.set()
+
+    with rec.writer._lock:                         # the writer thread blocks on its next write
+        producer = threading.Thread(target=produce)
+        producer.start()
+        assert done.wait(60.0), "record_step waited for the stalled writer"
+        assert rec.dropped > 0
+    rec.close()
+    with AnyReader([rec.path]) as reader:
+        n_imu = reader.topics["/imu"].msgcount
+        n_orbit = reader.topics["/resonator/orbit"].msgcount
+    per_block = recorder_mod.BLOCK_STEPS * (1 + 4 / 10)      # Imu + 4 topics every 10th step
+    assert rec.dropped % per_block == 0                      # whole blocks only
+    assert n_imu + rec.dropped / per_block * recorder_mod.BLOCK_STEPS == steps
+    assert n_orbit == n_imu // 10
