@@ -160,7 +160,8 @@ def main(argv=None) -> int:
                     if r["reported"] is not None else "loss unknown")
             label = "node 1 kHz, Imu only" + (" + recording" if record else "")
             extra = f", bag dropped {r['recording_dropped']}" if record else ""
-            rows.append((label, f"{r['cpu_pct']:8.1f} % of a core ({loss}{extra})",
+            ticks = f"{r['received'] / r['expected']:.3f} of 1 kHz"
+            rows.append((label, f"{r['cpu_pct']:8.1f} % of a core ({ticks}, {loss}{extra})",
                          f"target < {target:g} %: ratio {r['cpu_pct'] / target:.2f}"))
     print(f"speed, {d:g} s simulated at 1 kHz, profile {PROFILE} ({os.cpu_count()} CPUs, "
           f"load {os.getloadavg()[0]:.2f})")
