@@ -13,8 +13,7 @@ Rows:
 * ``simulate, no bag``: :func:`mrig_sim.sensor.run.simulate` (the path of ``--json`` /
   ``--csv``) plus writing its output columns as ``.npz``;
 * ``simulate --out``: :func:`mrig_sim.recording.batch.write_batch_bag` (Imu 1 kHz,
-  resonator/* at 100 Hz, angular_rate 1 kHz, diagnostics 1 Hz); its output share is
-  (bag - no bag) / bag;
+  resonator/* at 100 Hz, angular_rate 1 kHz, diagnostics 1 Hz);
 * ``output path alone``: the same messages (numpy rows -> CDR payloads -> rosbags' writer) for
   precomputed values, without the model;
 * ``imusim`` (peer): ``bench/peer_imusim.py`` in ``bench/.venv-peer`` (``make bench-peer``);
@@ -137,10 +136,11 @@ def main(argv=None) -> int:
     rows.append(("simulate --out (bag)", f"{f_bag:8.1f}x real time ({t_bag:.2f} s; "
                  f"{n_msgs} msgs, {n_bytes / 2**20:.1f} MiB)",
                  f"target 300x: ratio {f_bag / 300:.3f}"))
-    rows.append(("  output share of the bag run", f"{100 * (t_bag - t_plain) / t_bag:8.1f} %",
-                 f"bag / no bag wall: {t_bag / t_plain:.2f}"))
+    rows.append(("  bag run / no-bag run (wall)", f"{t_bag / t_plain:8.2f}",
+                 "(the bag run steps GyroCore per sample; the no-bag run reads out vectorised)"))
     rows.append(("output path alone (rows -> CDR -> rosbags)",
-                 f"{n_out / t_out / 1e3:8.1f} k msgs/s ({d / t_out:.0f}x real time)", ""))
+                 f"{n_out / t_out / 1e3:8.1f} k msgs/s ({d / t_out:.0f}x real time)",
+                 f"{100 * t_out / t_bag:.0f} % of the bag run's wall"))
     if isinstance(peer, dict):
         f_peer = peer["real_time_factor"]
         rows.append((f"imusim {peer['version']} (peer, own venv)", f"{f_peer:8.1f}x real time "
