@@ -249,3 +249,25 @@ def test_recorder_never_waits_for_a_stalled_writer(tmp_path):
     assert rec.dropped % per_block == 0                      # whole blocks only
     assert n_imu + rec.dropped / per_block * recorder_mod.BLOCK_STEPS == steps
     assert n_orbit == n_imu // 10
+
+
+def test_recorder_blocks_follow_a_frame_id_change(tmp_path):
+    """A frame_id change ends the block: every recorded message carries the frame_id (and
+    the values) of its own step, as the published one does."""
+    names = {key: qualified(spec.name) for key, spec in TOPICS.items()}
+    rec = NodeRecorder.open(str(tmp_path / "bag"), ParameterSet({}), names, "/mrig_gyro", 0)
+    for k in range(30):
+        frame = "a" if k < 12 else "imu_link_2"
+        imu = tuple(float(k + i) for i in range(37))
+        rec.record_step(10_000_000 * (k + 1), frame, imu,
+                        {"orbit": (float(k), 0.0, 0.0)} if k % 3 == 0 else None)
+    rec.close()
+    with AnyReader([rec.path]) as reader:
+        got = [(conn.topic, reader.deserialize(raw, conn.msgtype))
+               for conn, _, raw in reader.messages()]
+    imu = [m for t, m in got if t == "/imu"]
+    orbit = [m for t, m in got if t == "/resonator/orbit"]
+    assert [m.header.frame_id for m in imu] == ["a"] * 12 + ["imu_link_2"] * 18
+    assert [m.orientation.x for m in imu] == [float(k) for k in range(30)]
+    assert [m.vector.x for m in orbit] == [float(k) for k in range(0, 30, 3)]
+    assert [m.header.frame_id for m in orbit] == ["a"] * 4 + ["imu_link_2"] * 6
