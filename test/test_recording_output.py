@@ -271,3 +271,41 @@ def test_recorder_blocks_follow_a_frame_id_change(tmp_path):
     assert [m.orientation.x for m in imu] == [float(k) for k in range(30)]
     assert [m.vector.x for m in orbit] == [float(k) for k in range(0, 30, 3)]
     assert [m.header.frame_id for m in orbit] == ["a"] * 4 + ["imu_link_2"] * 6
+
+
+def test_recorded_bytes_equal_the_published_messages():
+    """What the node publishes (rclpy messages filled by messages.fill_*) and what it records
+    (float rows -> numpy CDR) are the same bytes once rclpy's padding is zeroed: for ordinary
+    samples, a variance override and a sample with NaN/inf (replaced in both paths)."""
+    import math  # noqa: PLC0415
+
+    from rclpy.serialization import serialize_message  # noqa: PLC0415
+
+    from mrig_sim.node.messages import imu_row, sample_messages, state_rows  # noqa: PLC0415
+    from mrig_sim.recording import StampedLayout, canonical_cdr  # noqa: PLC0415
+    from mrig_sim.sensor.core import GyroCore  # noqa: PLC0415
+
+    core = GyroCore(ParameterSet({"noise.angle_random_walk": 1e-4, "seed": 2}))
+    cases = []
+    for k in range(5):
+        core.advance(0.004, 0.7 * k - 1.0)
+        cases.append((core.sample(), core.state.copy(), core.params))
+    sample = cases[0][0]
+    bad = type(sample)(**{**sample.__dict__, "ideal_rate": math.nan, "drift": math.inf,
+                          "rate_variance": math.nan, "angle_variance": -1.0})
+    cases.append((bad, np.array([math.nan, 0.0, 0.0, 0.0]), core.params))
+    cases.append((sample, cases[0][1], core.params.updated(
+        {"imu.angular_velocity_variance": 1e-4, "frame_id": "gyro"})))
+    for i, (smp, state, params) in enumerate(cases):
+        t_ns = 1_700_000_000_000_000_000 + 1_234_567 * i
+        published = sample_messages(smp, state, params, t_ns)
+        frame = str(params["frame_id"])
+        rows = {"imu": imu_row(smp, float(params["imu.unmeasured_axis_variance"]),
+                               float(params["imu.angular_velocity_variance"])),
+                **state_rows(smp, state)}
+        for key, row in rows.items():
+            msg_type = TOPICS[key].type_name
+            (recorded,) = StampedLayout.of(msg_type, frame).build(np.array([t_ns]),
+                                                                  np.array([row]))
+            assert recorded == canonical_cdr(serialize_message(published[key]), msg_type), \
+                (i, key)
