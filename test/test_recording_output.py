@@ -309,3 +309,19 @@ def test_recorded_bytes_equal_the_published_messages():
                                                                   np.array([row]))
             assert recorded == canonical_cdr(serialize_message(published[key]), msg_type), \
                 (i, key)
+
+
+def test_batch_changes_of_frame_id_and_resonator_rate_apply_from_their_step(tmp_path):
+    run = write_batch_bag(tmp_path / "c", ParameterSet({}), parse_profile("constant:0.2"), 0.2,
+                          500.0, changes=[(0.1, {"frame_id": "b",
+                                                 "resonator_topics_rate": 500.0})])
+    with AnyReader([run.path]) as reader:
+        got: dict[str, list] = {}
+        for conn, ts, raw in reader.messages():
+            got.setdefault(conn.topic, []).append((ts, reader.deserialize(raw, conn.msgtype)))
+    # applied at the step boundary t = 0.1 s: sample 50 (t = 0.1) is the last one before
+    frames = [m.header.frame_id for _, m in got["/imu"]]
+    assert frames == ["imu_link"] * 51 + ["b"] * 50
+    orbit = [ts for ts, _ in got["/resonator/orbit"]]
+    assert orbit == [k * 10_000_000 for k in range(11)] + [k * 2_000_000 for k in range(51, 101)]
+    assert {m.header.frame_id for ts, m in got["/angular_rate"] if ts > 100_000_000} == {"b"}

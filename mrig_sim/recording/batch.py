@@ -226,13 +226,13 @@ def write_batch_bag(path: str | Path, params: Mapping[str, object], profile: Rat
     count = 0
     block = StepBlock(frame_id)
 
-    def write_block() -> int:
+    def write_block(frame: str) -> int:
         nonlocal block
         written = 0
         for key, payloads, stamps in block.payloads(types, layouts):
             writer.write_many(names[key], payloads, stamps)
             written += len(payloads)
-        block = StepBlock(frame_id)
+        block = StepBlock(frame)
         return written
 
     try:
@@ -262,6 +262,10 @@ def write_batch_bag(path: str | Path, params: Mapping[str, object], profile: Rat
             t_prev = t
             sample = core.sample()
             params = core.params
+            if str(params["frame_id"]) != block.frame_id:        # a --change of frame_id
+                count += write_block(str(params["frame_id"]))
+            if float(params["resonator_topics_rate"]) != resonator_due.rate:
+                resonator_due.set_rates(float(params["resonator_topics_rate"]), output_rate)
             block.add("imu", t_ns, imu_row(sample, float(params["imu.unmeasured_axis_variance"]),
                                            float(params["imu.angular_velocity_variance"])))
             if resonator_due.due(t_ns):
@@ -269,7 +273,7 @@ def write_batch_bag(path: str | Path, params: Mapping[str, object], profile: Rat
                     block.add(key, t_ns, row)
             block.add("angular_rate", t_ns, (0.0, 0.0, float(profile.rate(t))))
             if k > 0 and t_ns // NS > int(round((k - 1) * period_ns)) // NS:
-                count += write_block()
+                count += write_block(block.frame_id)
                 health = core.health(sample)
                 msg = diagnostics_message(t_ns, health.level, health.message,
                                           _diagnostic_values(core, sample, k + 1))
@@ -278,7 +282,7 @@ def write_batch_bag(path: str | Path, params: Mapping[str, object], profile: Rat
                 writer.flush()        # one chunk per simulated second, as the node's recorder
             if progress is not None:
                 progress(t)
-        count += write_block()
+        count += write_block(block.frame_id)
     finally:
         writer.close()
     size = sum(p.stat().st_size for p in Path(writer.path).iterdir() if p.is_file())
