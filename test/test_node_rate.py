@@ -60,7 +60,9 @@ def yaw_of(imu) -> float:
 
 @pytest.mark.parametrize("defect", [0.0, 3e-8], ids=["ideal", "stiffness_defect"])
 def test_constant_rate_gives_yaw_within_model_drift(tmp_path, defect):
-    values = {"publish_rate": 200.0, "defects.stiffness_amplitude": defect,
+    # resonator/rate at every step: its x is the per-step truth interpolated below
+    values = {"publish_rate": 200.0, "resonator_topics_rate": 200.0,
+              "defects.stiffness_amplitude": defect,
               "noise.angle_random_walk": 1e-5, "rate_input.timeout": 0.5,
               "frame_id": "gyro_frame"}
     with RunningNode(tmp_path, values) as run:

@@ -43,8 +43,9 @@ def test_resonator_topics_follow_their_own_rate(tmp_path):
         assert set(orbit) <= set(imu)
         # 4 Imu per resonator message; a timer tick can slip (load), hence the band
         assert 3.2 <= len(imu) / len(orbit) <= 4.8, (len(imu), len(orbit))
-        gaps = [b - a for a, b in zip(orbit, orbit[1:])]
-        assert min(gaps) >= 15_000_000                        # never faster than ~1/50 s
+        # the rule, independent of timer jitter: at most one per 1/50 s interval of the clock
+        slots = [t * 50 // 1_000_000_000 for t in orbit]
+        assert all(b > a for a, b in zip(slots, slots[1:]))
         assert probe.set({"resonator_topics_rate": 200.0})[0].successful
         n_imu, n_orbit = len(probe.messages["imu"]), len(probe.messages["orbit"])
         time.sleep(1.0)
