@@ -5,6 +5,7 @@
 #   make test    ruff + the whole pytest suite in a loopback-only network namespace
 #   make lint    ruff check .
 #   make bench   run bench/*.py (each in a loopback-only network namespace)
+#   make params-yaml  regenerate config/default.yaml from the schema (mrig-sim params --yaml)
 #   make clean   remove build products and caches (keeps .venv); `make distclean` also .venv
 
 SHELL := /bin/bash
@@ -21,7 +22,7 @@ NETNS := tools/netns_run.sh
 # The main job of `make demo`; change it here (or `make demo DEMO_CMD='...'`).
 DEMO_CMD ?= tools/demo.sh
 
-.PHONY: help setup share-links demo test lint bench clean distclean
+.PHONY: help setup share-links demo test lint bench clean distclean params-yaml
 
 help:
 	@sed -n 's/^#   make /make /p' $(firstword $(MAKEFILE_LIST))
@@ -49,6 +50,15 @@ share-links: $(STAMP)
 	@for f in config/*.yaml; do \
 	    if [ -e "$$f" ]; then ln -sfn $(CURDIR)/$$f $(VENV)/share/mrig_sim/config/; fi; \
 	done
+	@mkdir -p $(VENV)/share/mrig_sim/launch
+	@find $(VENV)/share/mrig_sim/launch -maxdepth 1 -xtype l -delete
+	@for f in launch/*.launch.*; do \
+	    if [ -e "$$f" ]; then ln -sfn $(CURDIR)/$$f $(VENV)/share/mrig_sim/launch/; fi; \
+	done
+
+# After a schema change (new parameters): config/default.yaml is the generated params file.
+params-yaml: setup
+	$(VBIN)/mrig-sim params --yaml > config/default.yaml
 
 demo: setup
 	$(NETNS) $(DEMO_CMD)

@@ -15,6 +15,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', sorted(glob('config/*.yaml'))),
+        ('share/' + package_name + '/launch', sorted(glob('launch/*.launch.*'))),
     ],
     # rclpy and the message packages come from ROS (apt) or the ros-jazzy-* wheels
     # (requirements.txt); they are not PyPI requirements of this distribution.

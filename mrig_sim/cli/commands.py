@@ -53,6 +53,11 @@ def cmd_params(args: argparse.Namespace) -> int:
     if args.markdown:
         print(markdown_parameter_table())
         return 0
+    if args.yaml:
+        from mrig_sim.params.params_file import params_yaml  # noqa: PLC0415
+
+        sys.stdout.write(params_yaml(node_key=args.node_key))
+        return 0
     width = max(len(r["name"]) for r in rows)
     for r in rows:
         print(f"{r['name']:<{width}}  {r['default']!s:<14} {r['unit']:<7} {r['range']:<26} "

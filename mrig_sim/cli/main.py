@@ -46,6 +46,12 @@ def build_parser() -> argparse.ArgumentParser:
                                    "SI unit, default and allowed range.")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.add_argument("--markdown", action="store_true", help="print a Markdown table (README)")
+    p.add_argument("--yaml", action="store_true",
+                   help="print a complete ROS 2 params file (every parameter with its default, "
+                        "unit and range as comments); config/default.yaml is this output")
+    p.add_argument("--node-key", default="mrig_gyro", metavar="KEY",
+                   help="with --yaml: the file's top key (default %(default)s; '/**' or "
+                        "'/robot1/mrig_gyro' for a namespaced node)")
     p.set_defaults(func=commands.cmd_params)
 
     p = sub.add_parser("modes", help="eigenfrequency and mode-shape summary",

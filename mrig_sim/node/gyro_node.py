@@ -56,6 +56,7 @@ from .messages import (
     worst_level,
 )
 from .parameters import coerce_overrides, declarations, schema_updates
+from .qos import check_overrides, imu_qos, override_names, overriding_options
 from .rebuild import Rebuilder, RebuildWorkerError
 from .recorder import NodeRecorder
 
@@ -98,6 +99,11 @@ class GyroNode(Node):
             for name, param in overrides.items():      # our messages, before rclpy's checks
                 if name in SPECS_BY_NAME:
                     validate_value(SPECS_BY_NAME[name], param.value)
+            qos_known = override_names(self.resolve_topic_name(TOPICS["imu"].name),
+                                       self.resolve_topic_name("angular_rate"))
+            for name in check_overrides({n: p.value for n, p in overrides.items()}, qos_known):
+                self.get_logger().warning(f"ignoring {name!r}: the node's QoS overrides are "
+                                          f"{', '.join(qos_known)}")
         self.declare_parameters("", declarations())
         params = ParameterSet({s.name: self.get_parameter(s.name).value for s in ALL_SPECS})
         if params["rate_input.source"] == "profile":
@@ -124,7 +130,11 @@ class GyroNode(Node):
         self._steps = StepClock(_max_jump(params, self._sim_time()), clock.now().nanoseconds)
         self._messages = SampleMessages()
         self._pubs = {key: self.create_publisher(spec.msg_class, spec.name, spec.rclpy_qos())
-                      for key, spec in TOPICS.items()}
+                      for key, spec in TOPICS.items() if key != "imu"}
+        # REP 2003 sensor-driver QoS, overridable via qos_overrides./<ns>/imu.publisher.*
+        self._pubs["imu"] = self.create_publisher(TOPICS["imu"].msg_class, TOPICS["imu"].name,
+                                                  imu_qos(),
+                                                  qos_overriding_options=overriding_options())
         self._fqn = self.get_fully_qualified_name()
         self._sub = None
         self._input_type = None
@@ -202,7 +212,8 @@ class GyroNode(Node):
             return
         try:
             self._sub = self.create_subscription(kind.spec.msg_class, kind.spec.name,
-                                                 self._on_rate, kind.spec.rclpy_qos())
+                                                 self._on_rate, kind.spec.rclpy_qos(),
+                                                 qos_overriding_options=overriding_options())
         except Exception as exc:  # noqa: BLE001  (rclpy raises RCLError; retried next step)
             self.get_logger().info(f"angular_rate subscription ({kind.key}) not ready yet: "
                                    f"{exc}; retrying", throttle_duration_sec=_THROTTLE)
