@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
+from independent.launch_refs import read_xml_launch, resolve
 
 ROOT = Path(__file__).resolve().parents[1]
 PKG = 'mrig_sim'
@@ -34,6 +35,31 @@ COPY_EXCLUDE = {'.venv', '.git', 'build', 'install', 'log', 'out', '__pycache__'
 
 
 # ---------------------------------------------------------------------------------- helpers
+
+def _check_installed_launch_files(share, exec_dir):
+    """Every launch file is in share/launch; every file a launch file references through
+    $(find-pkg-share mrig_sim) (with the argument defaults and include values) and every
+    executable it starts exist in the installed tree. Returns the problems found."""
+    problems = []
+    installed = sorted((share / 'launch').glob('*.launch.*'))
+    if sorted(p.name for p in installed) != sorted(p.name for p in (ROOT / 'launch').glob(
+            '*.launch.*')):
+        problems.append(f'launch files in {share / "launch"}: {[p.name for p in installed]}')
+    for path in (p for p in installed if p.suffix == '.xml'):
+        info = read_xml_launch(path)
+        defaults = {n: a.get('default', '') for n, a in info.args.items()}
+        for elem in info.root.iter():
+            values = {a.get('name'): a.get('value') for a in elem.findall('arg')}
+            for value in elem.attrib.values():
+                if '$(find-pkg-share mrig_sim)' in value:
+                    target = Path(resolve(value, {**defaults, **values}, share))
+                    if not target.is_file():
+                        problems.append(f'{path.name}: {value} -> {target} not installed')
+        for node in info.nodes:
+            if not (exec_dir / node.get('exec')).is_file():
+                problems.append(f'{path.name}: executable {node.get("exec")} not in {exec_dir}')
+    return problems
+
 
 def _setup_distribution():
     """Run setup.py up to option parsing (nothing is built) and return the Distribution."""
@@ -142,6 +168,8 @@ def test_setup_metadata():
     assert data_files['share/' + PKG] == ['package.xml']
     configs = sorted(str(p.relative_to(ROOT)) for p in (ROOT / 'config').glob('*.yaml'))
     assert sorted(data_files['share/' + PKG + '/config']) == configs
+    launches = sorted(str(p.relative_to(ROOT)) for p in (ROOT / 'launch').glob('*.launch.*'))
+    assert launches and sorted(data_files['share/' + PKG + '/launch']) == launches
 
     requires = {re.split(r'[<>=!\[ ;]', r)[0].lower() for r in dist.install_requires}
     assert not any(r == 'rclpy' or r.startswith('ros-') for r in requires), (
@@ -225,8 +253,12 @@ def test_colcon_build(tmp_path):
         inst / 'share' / PKG / 'hook' / 'ament_prefix_path.dsv',  # colcon-ros' ament hook
     ] + [inst / 'lib' / PKG / name for name in CONSOLE_SCRIPTS]
     expected += [inst / 'share' / PKG / 'config' / p.name for p in (ROOT / 'config').glob('*.yaml')]
+    expected += [inst / 'share' / PKG / 'launch' / p.name for p in (ROOT / 'launch').iterdir()
+                 if '.launch.' in p.name]
     missing = [str(p.relative_to(ws)) for p in expected if not p.exists()]
     assert not missing, f'missing in install/: {missing}\n{out}'
+    problems = _check_installed_launch_files(inst / 'share' / PKG, inst / 'lib' / PKG)
+    assert not problems, problems
 
     # In the sourced overlay, python and ament_index must resolve mrig_sim to install/.
     probe = ('import mrig_sim; '
@@ -249,3 +281,33 @@ def test_colcon_build(tmp_path):
         proc, out = _run(['bash', '-c', 'source install/setup.bash && exec "$@"', 'bash',
                           str(inst / 'lib' / PKG / name), '--help'], ws, env, timeout=60)
         assert proc.returncode == 0 and proc.stdout.strip(), out
+
+
+# ------------------------------------------------------------------------------- pip install
+
+@pytest.mark.slow
+def test_pip_install_puts_launch_and_config_files_in_share(tmp_path):
+    """`pip install .` (a copy of the tree, into a temporary prefix, offline: no build
+    isolation, no dependencies, --ignore-installed so that the venv's editable install is left
+    alone) installs share/mrig_sim/{launch,config} with every file the
+    launch files reference, and the console scripts."""
+    src = tmp_path / 'src'
+    _copy_tree(src)
+    prefix = tmp_path / 'prefix'
+    env = dict(os.environ, PIP_NO_INDEX='1', PYTHONDONTWRITEBYTECODE='1')
+    proc, out = _run([str(VENV / 'bin' / 'python'), '-m', 'pip', 'install', '-q', '--no-deps',
+                      '--no-build-isolation', '--no-index', '--ignore-installed',
+                      '--prefix', str(prefix), str(src)],
+                     tmp_path, env, timeout=300)
+    assert proc.returncode == 0, out
+    share = prefix / 'share' / PKG
+    for rel in ['package.xml'] + [str(p.relative_to(ROOT)) for p in (ROOT / 'config').glob(
+            '*.yaml')]:
+        assert (share / rel).is_file(), rel
+    # pip puts console scripts in <prefix>/bin (colcon, via setup.cfg, in lib/mrig_sim)
+    problems = _check_installed_launch_files(share, prefix / 'bin')
+    assert not problems, problems
+    # the venv's own (editable) mrig_sim is untouched
+    proc, out = _run([str(VENV / 'bin' / 'python'), '-c', 'import mrig_sim; print(mrig_sim.__file__)'],
+                     tmp_path, dict(os.environ), timeout=60)
+    assert proc.returncode == 0 and Path(proc.stdout.strip()).parent == ROOT / PKG, out
