@@ -234,3 +234,29 @@ def test_two_namespaced_gyros_side_by_side(tmp_path):
             assert len(received) > 20 and {m.vector.z for m in received} == {0.5}
         else:
             assert received == []
+
+
+# ------------------------------------------------------------------- EKF example on a node bag
+
+def test_ekf_example_on_a_bag_recorded_by_the_node(tmp_path):
+    """examples/planar_ekf.py on a node bag (ideal disk, built-in steps profile): the heading
+    error stays below the bound of test_nav_example.py (the same three terms; the node's
+    jittered intervals are integrated exactly by both the node and the truth rule)."""
+    import subprocess
+    import sys
+
+    values = {"publish_rate": 50.0, "rate_input.source": "profile",
+              "rate_input.profile": "steps:0@0,0.6@0.5,-0.3@1.5", "recording.enabled": True,
+              "recording.path": "node_bag"}
+    with RunningNode(tmp_path, values, topics=("imu",)) as run:
+        time.sleep(2.5)
+        assert run.proc.stop(signal.SIGINT) == 0, run.output()
+    proc = subprocess.run([sys.executable, str(ROOT / "examples" / "planar_ekf.py"),
+                           str(tmp_path / "node_bag"), "--json"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    (result,) = json.loads(proc.stdout)
+    print("node bag:", json.dumps(result))
+    assert result["samples"] > 80 and "exact" in result["truth"]
+    assert result["ekf_heading_error_rad"]["max_abs"] < 1e-6, result
+    assert result["odometry_only_heading_error_rad"]["max_abs"] > 1e-3
