@@ -12,7 +12,7 @@ Topics (names relative to the node namespace unless absolute; copy into the READ
 
 | topic | type | QoS | content |
 |---|---|---|---|
-| `imu` | `sensor_msgs/msg/Imu` | reliable, keep_last 10 | REP 145 gyro output at `publish_rate` (below) |
+| `imu` | `sensor_msgs/msg/Imu` | reliable, volatile, system-default history/depth (REP 2003, node/qos.py; qos_overrides) | REP 145 gyro output at `publish_rate` (below) |
 | `resonator/orbit` | `geometry_msgs/msg/Vector3Stamped` | reliable, 10 | x = r major semi-axis, y = q quadrature (minor semi-axis), z = E = (r^2 + q^2)/2; r, q in fractions of the gap |
 | `resonator/pattern` | `geometry_msgs/msg/Vector3Stamped` | reliable, 10 | x = modal pattern angle theta [rad, unwrapped], y = physical antinode angle theta/n [rad], z = K = r q |
 | `resonator/rate` | `geometry_msgs/msg/Vector3Stamped` | reliable, 10 | x = true input rate [rad/s], y = noise-free rate output (instantaneous precession / eta) [rad/s], z = drift = y - x [rad/s] |
