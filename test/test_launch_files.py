@@ -204,3 +204,80 @@ def test_readme_documents_the_launch_arguments():
     assert "ros2 launch" in text and "not run" in text
     for f in XML_FILES + PY_FILES:
         assert f.name in text
+
+
+# ------------------------------------- the tables of launch_refs against the real Jazzy sources
+
+def _git_sources():
+    """show(repo, path) -> text from stored clones of ros2/launch and ros2/launch_ros at the
+    commits named in launch_refs (MRIG_LAUNCH_SOURCES=dir with launch/ and launch_ros/ git
+    directories; default: the stored mirrors of this machine). Skips when they are absent."""
+    import os
+    import subprocess
+
+    from independent.launch_refs import LAUNCH_COMMIT, LAUNCH_ROS_COMMIT
+
+    base = os.environ.get("MRIG_LAUNCH_SOURCES")
+    dirs = ({"launch": Path(base) / "launch", "launch_ros": Path(base) / "launch_ros"} if base
+            else {"launch": Path("/work/.mirror/ros2+launch/repo"),
+                  "launch_ros": Path("/work/.mirror/ros2+launch_ros/repo")})
+    commits = {"launch": LAUNCH_COMMIT, "launch_ros": LAUNCH_ROS_COMMIT}
+    if not all(d.is_dir() for d in dirs.values()):
+        pytest.skip("no stored ros2/launch + ros2/launch_ros clones (MRIG_LAUNCH_SOURCES)")
+
+    def show(repo, path):
+        proc = subprocess.run(["git", "-C", str(dirs[repo]), "show",
+                               f"{commits[repo]}:{path}"], capture_output=True, text=True)
+        return proc.stdout if proc.returncode == 0 else None
+    return show
+
+
+def test_python_api_table_matches_the_jazzy_sources():
+    from independent.launch_refs import NODE_BASES, _module_file, init_parameters
+
+    show = _git_sources()
+    for module, names in PYTHON_API.items():
+        repo, init = _module_file(module)
+        init_text = show(repo, init)
+        for name, keywords in names.items():
+            if init_text is None:                   # a module file, not a package
+                path = init.removesuffix("/__init__.py") + ".py"
+            else:
+                m = re.search(rf"^from \.(\w+) import {name}$", init_text, re.M)
+                assert m, f"{module} does not export {name}"
+                path = init.rsplit("/", 1)[0] + f"/{m.group(1)}.py"
+            assert show(repo, path) is not None, f"{repo}:{path} missing"
+            params = init_parameters(show(repo, path), name)
+            assert params is not None, f"class {name} not in {path}"
+            missing = set(keywords or ()) - params
+            if missing and "**" in params and name == "Node":
+                for base in NODE_BASES:
+                    missing -= {k for k in missing if re.search(rf"\b{k}\s*:", show("launch",
+                                                                                   base))}
+            assert not missing, f"{module}.{name}() has no keyword(s) {missing}"
+
+
+def test_xml_tables_match_the_jazzy_sources():
+    from independent.launch_refs import NODE_BASES, XML_TAG_SOURCES
+
+    show = _git_sources()
+    for tag, (repo, files) in XML_TAG_SOURCES.items():
+        texts = [show(repo, f) for f in files]
+        assert None not in texts, files
+        if tag == "node":
+            texts += [show("launch", f) for f in NODE_BASES]
+        assert f"@expose_action('{tag}')" in texts[0], tag
+        read = set(re.findall(r"get_attr\(\s*'([\w-]+)'", "\n".join(texts)))
+        assert XML_TAGS[tag] <= read, f"<{tag}>: {XML_TAGS[tag] - read} not parsed"
+    node_py = show("launch_ros", "launch_ros/launch_ros/actions/node.py")
+    include_py = show("launch", "launch/launch/actions/include_launch_description.py")
+    for (parent, child), attrs in XML_CHILDREN.items():
+        text = node_py if parent == "node" else include_py
+        read = set(re.findall(r"get_attr\(\s*'([\w-]+)'", text))
+        assert attrs <= read, f"<{parent}><{child}>: {attrs - read}"
+    types_py = show("launch", "launch/launch/frontend/type_utils.py")
+    assert PARAM_TYPES == set(re.findall(r"^\s+'(\w+)': ", types_py, re.M))
+    subs = show("launch", "launch/launch/substitutions/launch_configuration.py") + show(
+        "launch_ros", "launch_ros/launch_ros/substitutions/find_package.py")
+    for name in XML_SUBSTITUTIONS:
+        assert f"@expose_substitution('{name}')" in subs, name

@@ -6,7 +6,7 @@ volatile) and the consumers to subscribe with ``SensorDataQoS`` (best effort): a
 subscriber matches a reliable publisher, the reverse does not. :func:`imu_qos` is that
 profile with reliability and durability stated explicitly (``reliable``, ``volatile``) and
 history and depth left to the middleware (``system_default``, depth 0 =
-``RMW_QOS_POLICY_DEPTH_SYSTEM_DEFAULT``; Fast DDS then keeps the last sample). Stating the two
+``RMW_QOS_POLICY_DEPTH_SYSTEM_DEFAULT``: the middleware's own default). Stating the two
 matching policies matters: the literal ``qos_profile_system_default`` is offered by Fast DDS
 as *transient_local* (seen in the graph here), which would latch a 200 Hz stream.
 

@@ -145,3 +145,42 @@ def params_file_keys(path: Path) -> set[str]:
     """Top-level keys (node names) of a ROS 2 params file."""
     import yaml  # noqa: PLC0415
     return set(yaml.safe_load(path.read_text()))
+
+
+# --------------------------------------------------------------- cross-check against the source
+
+LAUNCH_COMMIT = "09403fcebedb68dd259e9ab6b35bd8712b6596ec"        # ros2/launch jazzy
+LAUNCH_ROS_COMMIT = "62c56e53e86812023697fe330c83d327f54e7b18"    # ros2/launch_ros jazzy
+
+#: tag -> (repository, files whose parse methods read its attributes)
+XML_TAG_SOURCES = {
+    "arg": ("launch", ["launch/launch/actions/declare_launch_argument.py",
+                       "launch/launch/action.py"]),
+    "group": ("launch", ["launch/launch/actions/group_action.py", "launch/launch/action.py"]),
+    "include": ("launch", ["launch/launch/actions/include_launch_description.py",
+                           "launch/launch/action.py"]),
+    "node": ("launch_ros", ["launch_ros/launch_ros/actions/node.py"]),
+}
+#: where Node's **kwargs and its XML attributes continue (ExecuteProcess -> ExecuteLocal)
+NODE_BASES = ["launch/launch/actions/execute_process.py", "launch/launch/actions/execute_local.py",
+              "launch/launch/action.py"]
+
+
+def _module_file(module: str) -> tuple[str, str]:
+    """'launch.actions' -> ('launch', 'launch/launch/actions/__init__.py')."""
+    repo = "launch_ros" if module.startswith("launch_ros") else "launch"
+    return repo, f"{repo}/{module.replace('.', '/')}/__init__.py"
+
+
+def init_parameters(source: str, class_name: str) -> set[str] | None:
+    """Parameter names of ``class_name.__init__`` in ``source`` (None: class not there);
+    ``'**'`` is in the set when it takes ``**kwargs``."""
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.ClassDef) and node.name == class_name:
+            for item in node.body:
+                if isinstance(item, ast.FunctionDef) and item.name == "__init__":
+                    a = item.args
+                    names = {x.arg for x in a.args + a.kwonlyargs + a.posonlyargs}
+                    return names | ({"**"} if a.kwarg else set())
+            return set()
+    return None
