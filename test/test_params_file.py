@@ -81,3 +81,18 @@ def test_cli_config_accepts_the_generated_file(capsys, tmp_path):
     path = tmp_path / "p.yaml"
     path.write_text(_cli_yaml(capsys))
     assert main(["modes", "--config", str(path), "--json"]) == 0
+
+
+def test_cli_config_ignores_qos_overrides_like_use_sim_time(tmp_path):
+    """The node's params file may carry qos_overrides.* (rclpy's names); the CLI reads the
+    same file and ignores them, but still refuses an unknown schema-like name."""
+    from mrig_sim.params import ParameterError, build_parameters
+
+    path = tmp_path / "p.yaml"
+    path.write_text("/**:\n  ros__parameters:\n    use_sim_time: true\n    qos_overrides:\n"
+                    "      /imu:\n        publisher:\n          reliability: best_effort\n"
+                    "    excitation:\n      dc_voltage: 12.0\n")
+    assert build_parameters(path)["excitation.dc_voltage"] == 12.0
+    path.write_text("/**:\n  ros__parameters:\n    qos_override:\n      depth: 3\n")
+    with pytest.raises(ParameterError, match="qos_override.depth: unknown parameter"):
+        build_parameters(path)

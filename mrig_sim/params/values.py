@@ -211,12 +211,15 @@ def build_parameters(config: str | Path | None = None, assignments: Iterable[str
                      node_name: str = NODE_NAME) -> ParameterSet:
     """Defaults, then the YAML file, then each ``NAME=VALUE`` (later wins), validated.
 
-    ``use_sim_time`` (a parameter every ROS node has) is accepted in the file and ignored.
+    ``use_sim_time`` (a parameter every ROS node has) and ``qos_overrides.*`` (declared by
+    rclpy for the node's QoS) are accepted in the file and ignored.
     """
     values: dict[str, object] = {}
     if config is not None:
         values.update(load_yaml(config, node_name))
         values.pop("use_sim_time", None)
+        for name in [n for n in values if n.startswith("qos_overrides.")]:
+            del values[name]
         for name, value in values.items():
             # PyYAML (YAML 1.1) reads 3e-7 as a string; ROS's rcl parser reads a double
             spec = specs.get(name)
