@@ -1,5 +1,6 @@
 """ROS 2 integration on real DDS (loopback-only namespace): QoS overrides, the generated params
-file through the node, and two namespaced gyros side by side (as mrig_two_gyros.launch.xml)."""
+file through the node, and two namespaced gyros side by side, started with the arguments that
+mrig_two_gyros.launch.xml makes launch_ros pass (ros2 launch itself is not available here)."""
 
 from __future__ import annotations
 
@@ -154,14 +155,36 @@ def test_generated_params_file_is_accepted_unchanged(tmp_path, key):
             assert "ignoring" not in proc.output() and "error" not in proc.output().lower()
 
 
+def test_single_gyro_launch_arguments_reach_the_node(tmp_path):
+    """mrig_gyro.launch.xml with namespace:=robot9 publish_rate:=50 (an integer, as a user may
+    type it): the node runs as /robot9/mrig_gyro with publish_rate 50.0, recording off and an
+    empty recording.path (a string, not YAML null)."""
+    from independent.launch_refs import node_invocation
+
+    fqn, args = node_invocation(ROOT / "launch" / "mrig_gyro.launch.xml",
+                                {"namespace": "robot9", "publish_rate": "50"}, ROOT, tmp_path)
+    assert fqn == "/robot9/mrig_gyro"
+    assert args[5] == str(ROOT / "config" / "default.yaml")
+    with Probe(fqn, topics=("imu",)) as probe:
+        with NodeProcess(None, args, cwd=tmp_path) as proc:
+            assert probe.wait_for("imu", 3, 30.0), proc.output()
+            assert probe.get(["publish_rate", "recording.enabled", "recording.path",
+                              "use_sim_time"]) == [50.0, False, "", False]
+    assert not list(tmp_path.glob("mrig_gyro_*"))      # no bag
+
+
 # ------------------------------------------------------------------------- two namespaced nodes
 
-def _robot_args(robot: str) -> list[str]:
-    """What mrig_two_gyros.launch.xml passes to each node (recording on)."""
-    return ["-r", "__node:=mrig_gyro", "-r", f"__ns:=/{robot}",
-            "--params-file", str(ROOT / "config" / f"{robot}.yaml"),
-            "-p", f"publish_rate:={RATE}", "-p", "recording.enabled:=true",
-            "-p", f"recording.path:={robot}_bag"]
+def _two_gyro_launch(tmp_path) -> dict[str, list[str]]:
+    """The node arguments mrig_two_gyros.launch.xml (including mrig_gyro.launch.xml) makes
+    launch_ros start for `ros2 launch mrig_sim mrig_two_gyros.launch.xml recording:=true
+    publish_rate:=100.0` (independent/launch_refs.py; the source tree stands for share/)."""
+    from independent.launch_refs import include_invocations
+
+    calls = include_invocations(ROOT / "launch" / "mrig_two_gyros.launch.xml",
+                                {"recording": "true", "publish_rate": repr(RATE)}, ROOT,
+                                tmp_path)
+    return {fqn.split("/")[1]: args for fqn, args in calls}
 
 
 def _read_bag(path: Path):
@@ -177,9 +200,13 @@ def test_two_namespaced_gyros_side_by_side(tmp_path):
     robots = ("robot1", "robot2")
     probes = {r: Probe(f"/{r}/mrig_gyro", name=f"probe_{r}") for r in robots}
     procs = {}
+    launch = _two_gyro_launch(tmp_path)
+    assert sorted(launch) == list(robots)
+    assert launch["robot1"][:4] == ["-r", "__node:=mrig_gyro", "-r", "__ns:=/robot1"]
+    assert str(ROOT / "config" / "robot1.yaml") in launch["robot1"]
     try:
         for r in robots:
-            procs[r] = NodeProcess(None, _robot_args(r), cwd=tmp_path)
+            procs[r] = NodeProcess(None, launch[r], cwd=tmp_path)
         for r in robots:
             assert probes[r].wait_for("imu", 5, 30.0), procs[r].output()
         p1, p2 = probes["robot1"], probes["robot2"]

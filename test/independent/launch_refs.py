@@ -184,3 +184,80 @@ def init_parameters(source: str, class_name: str) -> set[str] | None:
                     return names | ({"**"} if a.kwarg else set())
             return set()
     return None
+
+
+# ------------------------------------------- what launch_ros would start (for the node tests)
+
+_TYPES = {"bool": bool, "float": float, "int": int, "str": str}
+
+
+def _typed(text: str, type_name: str | None) -> object:
+    """A <param value=... type=...> as launch_ros evaluates it (ParameterValue(value_type=T);
+    without a type: yaml.safe_load, evaluate_parameters.py)."""
+    import yaml  # noqa: PLC0415
+    if type_name == "str":
+        return text
+    value = yaml.safe_load(text) if text else ""
+    if type_name == "float" and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    if type_name is not None and not isinstance(value, _TYPES[type_name]):
+        raise TypeError(f"{text!r} is not a {type_name}")
+    return value
+
+
+def node_invocation(launch_file: Path, arguments: dict[str, str], share: Path,
+                    tmp_dir: Path) -> tuple[str, list[str]]:
+    """(fully qualified node name, the arguments after ``--ros-args``) that launch_ros builds
+    for the one <node> of ``launch_file`` with launch ``arguments`` (Node._perform_substitutions
+    and execute in launch_ros/actions/node.py): ``-r __node:=NAME``, ``-r __ns:=/NS`` when a
+    namespace is set, then one ``--params-file`` per <param from>, and the named <param>s in a
+    params file keyed with the node's fully qualified name (launch_ros writes them to a
+    temporary file with ``yaml.dump``), in the order of the file."""
+    import yaml  # noqa: PLC0415
+    info = read_xml_launch(launch_file)
+    values = {n: a.get("default", "") for n, a in info.args.items()}
+    unknown = set(arguments) - set(values)
+    if unknown:
+        raise KeyError(f"{launch_file.name} declares no argument(s) {sorted(unknown)}")
+    values.update(arguments)
+    values = {n: resolve(v, values, share) for n, v in values.items()}
+    node = info.nodes[0]
+    name = resolve(node.get("name"), values, share)
+    ns = resolve(node.get("namespace", ""), values, share).strip("/")
+    fqn = f"/{ns}/{name}" if ns else f"/{name}"
+    ros_args = ["-r", f"__node:={name}"] + (["-r", f"__ns:=/{ns}"] if ns else [])
+    inline: dict[str, object] = {}
+
+    def flush() -> None:
+        if inline:
+            path = tmp_dir / f"launch_params_{len(list(tmp_dir.glob('launch_params_*')))}.yaml"
+            path.write_text(yaml.dump({fqn: {"ros__parameters": dict(inline)}},
+                                      default_flow_style=False))
+            ros_args.extend(["--params-file", str(path)])
+            inline.clear()
+
+    for param in node.findall("param"):
+        if param.get("from") is not None:
+            flush()
+            ros_args.extend(["--params-file", resolve(param.get("from"), values, share)])
+        else:
+            inline[param.get("name")] = _typed(resolve(param.get("value"), values, share),
+                                               param.get("type"))
+    flush()
+    return fqn, ros_args
+
+
+def include_invocations(launch_file: Path, arguments: dict[str, str], share: Path,
+                        tmp_dir: Path) -> list[tuple[str, list[str]]]:
+    """:func:`node_invocation` of every <include> of ``launch_file`` (its arguments resolved
+    with ``arguments`` over the file's defaults)."""
+    info = read_xml_launch(launch_file)
+    values = {n: a.get("default", "") for n, a in info.args.items()}
+    values.update(arguments)
+    out = []
+    for inc in info.includes:
+        passed = {a.get("name"): resolve(a.get("value"), values, share)
+                  for a in inc.findall("arg")}
+        out.append(node_invocation(Path(resolve(inc.get("file"), values, share)), passed, share,
+                                   tmp_dir))
+    return out
