@@ -121,7 +121,8 @@ def true_heading(run: GyroRun) -> tuple[np.ndarray, str]:
         if exact is not None:
             return exact - exact[0], f"profile {run.profile} (exact integral)"
     inc = 0.5 * (run.true_rate[1:] + run.true_rate[:-1]) * np.diff(run.t)
-    return np.concatenate([[0.0], np.cumsum(inc)]), "trapezoid of resonator/rate x (the model's own rule for smooth profiles)"
+    return (np.concatenate([[0.0], np.cumsum(inc)]),
+            "trapezoid of resonator/rate x (the model's own rule for smooth profiles)")
 
 
 def simulate_odometry(run: GyroRun, heading: np.ndarray, seed: int):

@@ -308,6 +308,7 @@ def test_pip_install_puts_launch_and_config_files_in_share(tmp_path):
     problems = _check_installed_launch_files(share, prefix / 'bin')
     assert not problems, problems
     # the venv's own (editable) mrig_sim is untouched
-    proc, out = _run([str(VENV / 'bin' / 'python'), '-c', 'import mrig_sim; print(mrig_sim.__file__)'],
+    probe = 'import mrig_sim; print(mrig_sim.__file__)'
+    proc, out = _run([str(VENV / 'bin' / 'python'), '-c', probe],
                      tmp_path, dict(os.environ), timeout=60)
     assert proc.returncode == 0 and Path(proc.stdout.strip()).parent == ROOT / PKG, out

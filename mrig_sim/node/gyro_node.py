@@ -56,7 +56,7 @@ from .messages import (
     worst_level,
 )
 from .parameters import coerce_overrides, declarations, schema_updates
-from .qos import check_overrides, imu_qos, override_names, overriding_options
+from .qos import check_node_overrides, imu_qos, overriding_options
 from .rebuild import Rebuilder, RebuildWorkerError
 from .recorder import NodeRecorder
 
@@ -99,11 +99,8 @@ class GyroNode(Node):
             for name, param in overrides.items():      # our messages, before rclpy's checks
                 if name in SPECS_BY_NAME:
                     validate_value(SPECS_BY_NAME[name], param.value)
-            qos_known = override_names(self.resolve_topic_name(TOPICS["imu"].name),
-                                       self.resolve_topic_name("angular_rate"))
-            for name in check_overrides({n: p.value for n, p in overrides.items()}, qos_known):
-                self.get_logger().warning(f"ignoring {name!r}: the node's QoS overrides are "
-                                          f"{', '.join(qos_known)}")
+            for warning in check_node_overrides(self, overrides):   # qos_overrides.*
+                self.get_logger().warning(warning)
         self.declare_parameters("", declarations())
         params = ParameterSet({s.name: self.get_parameter(s.name).value for s in ALL_SPECS})
         if params["rate_input.source"] == "profile":

@@ -93,4 +93,16 @@ def check_overrides(values: Mapping[str, object], known: Iterable[str]) -> list[
     return sorted(unknown)
 
 
-__all__ = ["POLICY_VALUES", "check_overrides", "override_names", "imu_qos", "overriding_options", "override_name"]
+def check_node_overrides(node, overrides: Mapping[str, object]) -> list[str]:
+    """:func:`check_overrides` for the node's start-up overrides (name -> rclpy Parameter),
+    with the names it declares for its resolved ``imu`` and ``angular_rate`` topics; returns
+    one warning per ignored name."""
+    known = override_names(node.resolve_topic_name("imu"),
+                           node.resolve_topic_name("angular_rate"))
+    values = {name: getattr(p, "value", p) for name, p in overrides.items()}
+    return [f"ignoring {name!r}: the node's QoS overrides are {', '.join(known)}"
+            for name in check_overrides(values, known)]
+
+
+__all__ = ["POLICY_VALUES", "check_node_overrides", "check_overrides", "imu_qos",
+           "override_name", "override_names", "overriding_options"]

@@ -7,9 +7,9 @@ stable (schema order, fixed float spelling), so that ``config/default.yaml`` is 
 text (``make params-yaml`` regenerates it; ``test/test_params_file.py`` keeps them in sync).
 
 Floats are written with the shortest digits that round-trip exactly, always with a decimal
-point and, below 1e-3 or from 1e6 on, a signed exponent (``1.0e-07``, not ``1e-07``): the ROS params parser reads both as doubles,
-but PyYAML (YAML 1.1) reads ``1e-07`` as a string, and ROS refuses an integer for a double
-parameter. Strings are single-quoted. The file is keyed ``mrig_gyro:`` by default; a
+point and, below 1e-3 or from 1e6 on, a signed exponent (``1.0e-07``, not ``1e-07``): the ROS
+params parser reads both as doubles, but PyYAML (YAML 1.1) reads ``1e-07`` as a string, and
+ROS refuses an integer for a double parameter. Strings are single-quoted. The file is keyed ``mrig_gyro:`` by default; a
 namespaced node needs ``/**`` or ``/<namespace>/mrig_gyro`` (``node_key``).
 """
 
