@@ -58,6 +58,7 @@ from .messages import (
     worst_level,
 )
 from .parameters import coerce_overrides, declarations, schema_updates
+from .qos import check_node_overrides, imu_qos, overriding_options
 from .rebuild import Rebuilder, RebuildWorkerError
 from .recorder import NodeRecorder
 
@@ -100,6 +101,8 @@ class GyroNode(Node):
             for name, param in overrides.items():      # our messages, before rclpy's checks
                 if name in SPECS_BY_NAME:
                     validate_value(SPECS_BY_NAME[name], param.value)
+            for warning in check_node_overrides(self, overrides):   # qos_overrides.*
+                self.get_logger().warning(warning)
         self.declare_parameters("", declarations())
         params = ParameterSet({s.name: self.get_parameter(s.name).value for s in ALL_SPECS})
         if params["rate_input.source"] == "profile":
@@ -128,7 +131,11 @@ class GyroNode(Node):
         self._resonator_due = RateDecimator(float(params["resonator_topics_rate"]),
                                             float(params["publish_rate"]))
         self._pubs = {key: self.create_publisher(spec.msg_class, spec.name, spec.rclpy_qos())
-                      for key, spec in TOPICS.items()}
+                      for key, spec in TOPICS.items() if key != "imu"}
+        # REP 2003 sensor-driver QoS, overridable via qos_overrides./<ns>/imu.publisher.*
+        self._pubs["imu"] = self.create_publisher(TOPICS["imu"].msg_class, TOPICS["imu"].name,
+                                                  imu_qos(),
+                                                  qos_overriding_options=overriding_options())
         self._fqn = self.get_fully_qualified_name()
         self._sub = None
         self._input_type = None
@@ -206,7 +213,8 @@ class GyroNode(Node):
             return
         try:
             self._sub = self.create_subscription(kind.spec.msg_class, kind.spec.name,
-                                                 self._on_rate, kind.spec.rclpy_qos())
+                                                 self._on_rate, kind.spec.rclpy_qos(),
+                                                 qos_overriding_options=overriding_options())
         except Exception as exc:  # noqa: BLE001  (rclpy raises RCLError; retried next step)
             self.get_logger().info(f"angular_rate subscription ({kind.key}) not ready yet: "
                                    f"{exc}; retrying", throttle_duration_sec=_THROTTLE)
