@@ -64,7 +64,7 @@ class GyroRun:
     t: np.ndarray            # Imu stamps
     gyro_rate: np.ndarray    # angular_velocity.z [rad/s], mean over (t_{k-1}, t_k]
     gyro_var: np.ndarray     # angular_velocity_covariance[8] [(rad/s)^2]
-    true_rate: np.ndarray    # resonator/rate x at the Imu stamps [rad/s]
+    true_rate: np.ndarray    # resonator/rate x interpolated to the Imu stamps [rad/s]
     profile: str | None      # built-in profile spec, if the bag ran one
     label: str
 
@@ -84,9 +84,14 @@ def read_run(path: Path) -> GyroRun:
                 imu[ns] = (msg.angular_velocity.z, msg.angular_velocity_covariance[8])
             else:
                 rate[ns] = msg.vector.x
-    stamps = np.array(sorted(set(imu) & set(rate)), dtype=np.int64)
-    if stamps.size < 3:
+    stamps = np.array(sorted(imu), dtype=np.int64)
+    if stamps.size < 3 or len(rate) < 2:
         raise SystemExit(f"planar_ekf: {path}: fewer than 3 Imu samples with a true rate")
+    # resonator/rate comes at resonator_topics_rate (every step, or every few Imu steps):
+    # the true rate at every Imu stamp, exact where the stamps coincide
+    rate_t = np.array(sorted(rate), dtype=np.int64)
+    true_rate = np.interp(stamps.astype(float), rate_t.astype(float),
+                          np.array([rate[s] for s in rate_t]))
     params = json.loads(custom.get("parameters", "{}"))
     profile = custom.get("rate_profile") or (
         params.get("rate_input.profile") if params.get("rate_input.source") == "profile"
@@ -96,7 +101,7 @@ def read_run(path: Path) -> GyroRun:
     return GyroRun(t=(stamps - stamps[0]) * 1e-9,
                    gyro_rate=np.array([imu[s][0] for s in stamps]),
                    gyro_var=np.array([imu[s][1] for s in stamps]),
-                   true_rate=np.array([rate[s] for s in stamps]), profile=profile, label=label)
+                   true_rate=true_rate, profile=profile, label=label)
 
 
 def profile_heading(spec: str, t: np.ndarray) -> np.ndarray | None:
