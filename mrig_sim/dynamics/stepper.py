@@ -14,6 +14,11 @@ millisecond) and call :meth:`SlowFlowStepper.set_flow` between two steps.
 Status: ``ok``; ``contact`` once the rim reaches the electrodes (max |C| or |S| over the fast
 phase >= 1): the state is frozen at the first sub-step that reached the gap and further steps
 do nothing until :meth:`reset`.
+
+Noise (:meth:`SlowFlowStepper.set_diffusion`, physics in :mod:`mrig_sim.dynamics.noise`): with
+a diffusion matrix B the stepper integrates the additive SDE ``dx = f dt + B dW`` by adding
+``B sqrt(h) z`` after each RK4 sub-step (z standard normal from the given generator, drawn
+once per call for all its sub-steps).  Without it the stepper is the deterministic ODE above.
 """
 
 from __future__ import annotations
@@ -80,6 +85,8 @@ class SlowFlowStepper:
         self.status = "ok"
         self.substeps = 0
         self._x = self._checked_state(state)
+        self._diffusion: np.ndarray | None = None      # SDE noise (set_diffusion)
+        self._noise_rng: np.random.Generator | None = None
 
     @staticmethod
     def _checked_state(state: np.ndarray) -> tuple[float, float, float, float]:
@@ -107,6 +114,26 @@ class SlowFlowStepper:
         self._rhs = compile_rhs(flow)
         self._rho_key = None
         self._flow = flow
+
+    def set_diffusion(self, diffusion: np.ndarray | None,
+                      rng: np.random.Generator | None = None) -> None:
+        """Additive noise ``B dW`` (B: 4x4 [1/s^0.5]) from ``rng``; None (or all zero): none."""
+        if diffusion is None or not np.any(diffusion):
+            self._diffusion, self._noise_rng = None, None
+            return
+        if rng is None:
+            raise ValueError("a diffusion needs a random generator (seeded)")
+        self._diffusion = np.array(diffusion, dtype=float).reshape(4, 4)
+        self._noise_rng = rng
+        self._scaled_key = None
+
+    def _noise_increments(self, count: int, h: float) -> list[list[float]] | None:
+        """B sqrt(h) z for ``count`` sub-steps of length h [s] (None without noise)."""
+        if self._diffusion is None:
+            return None
+        if self._scaled_key != h:
+            self._scaled, self._scaled_key = self._diffusion.T * math.sqrt(h), h
+        return (self._noise_rng.standard_normal((count, 4)) @ self._scaled).tolist()
 
     def reset(self, state: np.ndarray, time: float | None = None) -> None:
         """New state (and optionally time); clears a ``contact`` status."""
@@ -154,6 +181,7 @@ class SlowFlowStepper:
         h = dt / count
         slope = (r_end - rate) / dt
         f = self._rhs
+        noise = self._noise_increments(count, h)
         x0, x1, x2, x3 = self._x
         for i in range(count):
             r0 = rate + slope * (i * h)
@@ -169,6 +197,9 @@ class SlowFlowStepper:
             y1 = x1 + s * (k0[1] + 2.0 * (k1[1] + k2[1]) + k3[1])
             y2 = x2 + s * (k0[2] + 2.0 * (k1[2] + k2[2]) + k3[2])
             y3 = x3 + s * (k0[3] + 2.0 * (k1[3] + k2[3]) + k3[3])
+            if noise is not None:               # additive SDE increment (dynamics/noise.py)
+                w = noise[i]
+                y0, y1, y2, y3 = y0 + w[0], y1 + w[1], y2 + w[2], y3 + w[3]
             if not (y0 * y0 + y1 * y1 < 1.0 and y2 * y2 + y3 * y3 < 1.0):   # also NaN
                 if all(math.isfinite(v) for v in (y0, y1, y2, y3)):
                     x0, x1, x2, x3 = y0, y1, y2, y3     # the first state at the gap

@@ -323,6 +323,8 @@ def resonator_values(sample, params: Mapping[str, object], model) -> list[tuple[
     f0 = coeffs.omega / (2.0 * math.pi)
     return [
         ("status", sample.status),
+        ("data valid", bool(getattr(sample, "valid", True))),
+        ("validity", str(getattr(sample, "validity", "ok"))),
         ("amplitude r [gap]", finite(r.major)),
         ("quadrature q [gap]", finite(r.quadrature)),
         ("energy E", finite(r.energy)),

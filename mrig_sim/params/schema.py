@@ -127,8 +127,41 @@ SPECS: tuple[ParameterSpec, ...] = (
     _f("noise.angle_random_walk", 0.0, "rad/s^0.5",
        "white rate noise added to the readout, as angle random walk (0: the deterministic "
        "physics only; 2.9e-6 rad/s^0.5 = 0.01 deg/h^0.5)", 0.0, 1.0, group="run"),
+    ParameterSpec("noise.thermomechanical", "bool", True, "",
+                  "thermomechanical (fluctuation-dissipation) force noise on both modes, "
+                  "4 k_B T m omega / Q per mode (docs/model.md section 11)", group="run"),
+    ParameterSpec("noise.readout", "bool", True, "",
+                  "pick-off amplifier current noise and ADC quantisation noise in the "
+                  "readout (docs/model.md section 12)", group="run"),
     ParameterSpec("seed", "int", 0, "", "seed of every random source (noise)", 0, 2**31 - 1,
                   group="run"),
+    # --- environment ------------------------------------------------------------------------
+    _f("environment.temperature", 300.0, "K",
+       "temperature of the resonator (sets the thermomechanical noise)", 0.0, 2000.0,
+       group="tuning"),
+    # --- readout chain (docs/model.md section 12) ------------------------------------------
+    _f("readout.bias_voltage", 10.0, "V",
+       "DC bias of the two pick-off electrodes (at the C and the S antinode)", 0.0, 200.0,
+       lo_ex=True, group="run"),
+    _f("readout.current_noise_density", 2e-12, "A/Hz^0.5",
+       "input-referred current noise of the pick-off transimpedance amplifier at the "
+       "resonance (default: e_n 2 pi f C_in = 7 nV/Hz^0.5 x 2 pi x 4.53 MHz x 10 pF, "
+       "OPA656-class op-amp)", 0.0, 1e-6, group="run"),
+    ParameterSpec("readout.adc_bits", "int", 16, "1",
+                  "resolution of the pick-off ADC (bipolar, +-readout.adc_full_scale)", 4, 32,
+                  group="run"),
+    _f("readout.adc_full_scale", 50e-6, "A",
+       "ADC full scale as pick-off current amplitude (a larger signal clips: data not valid)",
+       0.0, 1.0, lo_ex=True, group="run"),
+    _f("readout.adc_sample_rate", 20e6, "Hz",
+       "ADC sample rate (spreads the quantisation noise over half of it)", 1e3, 1e10,
+       group="run"),
+    _f("readout.bandwidth", 100.0, "Hz",
+       "-3 dB bandwidth of the first-order low-pass after the demodulator", 0.0, 1e5,
+       lo_ex=True, group="run"),
+    _f("readout.output_range", 100.0, "rad/s",
+       "full scale of the rate output; larger values are clipped", 0.0, 1e4, lo_ex=True,
+       group="run"),
     # --- integration ------------------------------------------------------------------------
     _f("integration.max_step", 2.5e-4, "s",
        "largest internal RK4 step of the slow flow (a smaller one is used automatically when "

@@ -10,8 +10,23 @@
   step, :meth:`GyroCore.sample` reads the sensor output, :meth:`GyroCore.health` classifies it;
 * :meth:`GyroCore.reset` re-initialises the standing wave and zeroes the angle estimate.
 
-Noise: white rate noise of density ``noise.angle_random_walk`` [rad/s^0.5] is added to the
-angle estimate as a random walk, from a ``numpy`` generator seeded with ``seed``.
+Noise, every source from its own ``numpy`` generator seeded from ``seed``:
+
+* thermomechanical force noise (``noise.thermomechanical``, ``environment.temperature``) in the
+  slow flow as an SDE (:mod:`mrig_sim.dynamics.noise`), generator ``default_rng([seed, 1])``;
+* the pick-off chain's current and ADC noise on the demodulated amplitudes (``noise.readout``,
+  :mod:`mrig_sim.sensor.pickoff`), generator ``default_rng([seed, 2])``;
+* the datasheet white rate noise ``noise.angle_random_walk`` [rad/s^0.5] added to the angle
+  estimate as a random walk, generator ``default_rng(seed)`` (as before).
+
+Data validity (:attr:`Sample.valid`, :attr:`Sample.validity`): ``start-up`` (the demodulator's
+low-pass settling after power-on / reset), ``decayed`` (major semi-axis of the estimated orbit
+below the readout's floor: the rate output is then white noise of the readout's variance at the
+floor, never a rate computed from the pattern; the angle estimate integrates that output and is
+re-referenced when the amplitude comes back), ``clipped`` (pick-off current above the ADC full
+scale), ``contact``.  Not valid: the reported variances get ``readout.output_range^2`` added.
+Reported variances are the white part of the noise model only (deterministic drift is a bias,
+not white noise: docs/model.md section 12).
 """
 
 from __future__ import annotations
@@ -23,17 +38,30 @@ from dataclasses import dataclass
 import numpy as np
 
 from mrig_sim.dynamics.model import GyroModel
+from mrig_sim.dynamics.noise import slow_flow_diffusion
 from mrig_sim.dynamics.stepper import SlowFlowStepper
 from mrig_sim.params import ParameterSet
 from mrig_sim.params.schema import SPECS_BY_NAME
 
-from .readout import GyroReadout, Health, Reading, assess_health
+from .pickoff import ChannelNoise, PickoffChain
+from .readout import DECAYED_AMPLITUDE, GyroReadout, Health, Reading, assess_health
 
 STRUCTURE_NAMES = frozenset(n for n, s in SPECS_BY_NAME.items() if s.group == "structure")
 #: floor of the reported rate variance [(rad/s)^2]
 VARIANCE_FLOOR = 1e-12
-#: time constant of the running mean square of the model drift [s]
-DRIFT_AVERAGING_TIME = 1.0
+#: cap of the reported variances (finite in the message for any amplitude)
+MAX_VARIANCE = 1e12
+#: seed-stream index of each random source (``default_rng([seed, index])``)
+THERMAL_STREAM, READOUT_STREAM = 1, 2
+
+
+def thermal_diffusion(model: GyroModel, params: ParameterSet) -> np.ndarray:
+    """B (4x4) of the slow-flow SDE for these parameters (zero when the noise is off)."""
+    if not params["noise.thermomechanical"]:
+        return np.zeros((4, 4))
+    return slow_flow_diffusion(model.system, model.config.geometry.gap,
+                               float(params["environment.temperature"]),
+                               model.coefficients.modal_mass)
 
 
 @dataclass(frozen=True)
@@ -49,6 +77,8 @@ class Sample:
     rate_variance: float       # model variance of the z rate output [(rad/s)^2]
     angle_variance: float      # model variance of the yaw estimate [rad^2]
     status: str                # stepper status: ok | contact
+    valid: bool = True         # data-valid flag
+    validity: str = "ok"       # ok | start-up | decayed | clipped | contact
 
 
 class GyroCore:
@@ -61,13 +91,48 @@ class GyroCore:
                                         self._model.max_step)
         self._readout = GyroReadout(self._model.coefficients.eta,
                                     self._model.coefficients.mode_number, self._stepper.state)
-        self._rng = np.random.default_rng(int(self._params["seed"]))
         self.time = 0.0
         self.true_angle = 0.0
         self._noise_angle = 0.0
-        self._drift_ms = 0.0
         self._since_reset = 0.0
         self._last_rate = 0.0
+        self._seed_generators()
+        self._configure_noise()
+        self._reacquire()
+
+    def _seed_generators(self) -> None:
+        seed = int(self._params["seed"])
+        self._rng = np.random.default_rng(seed)
+        self._thermal_rng = np.random.default_rng([seed, THERMAL_STREAM])
+        self._readout_rng = np.random.default_rng([seed, READOUT_STREAM])
+
+    def _configure_noise(self) -> None:
+        """Diffusion of the SDE and the pick-off chain for the current parameters/model."""
+        self._diffusion = thermal_diffusion(self._model, self._params)
+        self._stepper.set_diffusion(self._diffusion, self._thermal_rng)
+        coeffs = self._model.coefficients
+        self._pickoff = PickoffChain.from_parameters(self._params, coeffs.omega,
+                                                     self._model.system.nu,
+                                                     coeffs.mode_number)
+        if hasattr(self, "_channel_noise"):
+            self._channel_noise.chain = self._pickoff
+        else:
+            self._channel_noise = ChannelNoise(self._pickoff, self._readout_rng)
+        eta2 = coeffs.eta ** 2
+        bb = self._diffusion @ self._diffusion.T
+        self._thermal_coef = float(bb[2, 2]) / eta2        # D_theta r^2 / eta^2 [1/s]
+        self._angle_coef = self._pickoff.channel_variance / eta2
+        self._floor = self._pickoff.amplitude_floor(DECAYED_AMPLITUDE)
+        self._clip2 = (self._pickoff.full_scale / self._pickoff.gain) ** 2
+        self._rho_key: float | None = None
+
+    def _reacquire(self) -> None:
+        """State of the output after power-on / reset: start-up, estimate at zero."""
+        self._channel_noise.reset()
+        self._out_angle = 0.0
+        self._angle_offset = 0.0
+        self._was_decayed = False
+        self._last_sample_time: float | None = None
 
     # -- parameters ------------------------------------------------------------------------
     @property
@@ -114,17 +179,19 @@ class GyroCore:
         if model.coefficients.eta != self._readout.eta:
             self._readout.set_eta(model.coefficients.eta)
         if new["seed"] != old["seed"]:
-            self._rng = np.random.default_rng(int(new["seed"]))
+            self._seed_generators()
+            self._channel_noise = ChannelNoise(self._pickoff, self._readout_rng)
+        self._configure_noise()
 
     # -- running -----------------------------------------------------------------------------
     def reset(self) -> None:
         """Re-initialise the standing wave (initial.* parameters) and zero the angle estimate."""
         self._stepper.reset(self._model.initial_state())
-        self._readout.reset(self._stepper.state, self.time)
         self._noise_angle = 0.0
         self._since_reset = 0.0
-        self._drift_ms = 0.0
         self.true_angle = 0.0
+        self._reacquire()
+        self._readout.reset(self._estimated_state(0.0), self.time)
 
     def advance(self, dt: float, rate: float, rate_end: float | None = None) -> str:
         """Integrate ``dt`` [s] with the true rate ``rate`` [rad/s] (ramped to ``rate_end``)."""
@@ -139,32 +206,84 @@ class GyroCore:
             self._noise_angle += arw * math.sqrt(dt) * float(self._rng.standard_normal())
         return status
 
+    def _estimated_state(self, dt: float) -> tuple[float, float, float, float]:
+        """The demodulated (a, m, b, n): the slow state plus the pick-off chain's noise."""
+        a, m, b, n = self._stepper.state_tuple
+        w0, w1, w2, w3 = self._channel_noise.sample(dt)
+        return (a + w0, m + w1, b + w2, n + w3)
+
     def sample(self) -> Sample:
         """The sensor output now (call after :meth:`advance`)."""
-        x = self._stepper.state
         eta = self._model.coefficients.eta
         rate = self._last_rate
         ideal = self._stepper.precession_rate(rate) / eta
         if not math.isfinite(ideal):
             ideal = 0.0          # amplitude exactly zero: the pattern angle is undefined
-        reading = self._readout.update(x, self.time, ideal, self._noise_angle)
-        drift = ideal - rate
-        weight = 1.0 - math.exp(-self._readout_dt() / DRIFT_AVERAGING_TIME)
-        self._drift_ms += weight * (drift * drift - self._drift_ms)
-        arw = float(self._params["noise.angle_random_walk"])
-        dt_out = 1.0 / float(self._params["publish_rate"])
-        rate_var = arw * arw / dt_out + self._drift_ms + VARIANCE_FLOOR
-        angle_var = (arw * arw * self._since_reset + self._drift_ms * self._since_reset ** 2
-                     + VARIANCE_FLOOR)
+        last = self._last_sample_time
+        dt = self.time - last if last is not None else 0.0
+        self._last_sample_time = self.time
+        xa, xm, xb, xn = xhat = self._estimated_state(dt)
+        reading = self._readout.update(xhat, self.time, ideal, self._noise_angle)
+        floor = self._floor
+        if self._stepper.status == "contact":
+            validity = "contact"
+        elif reading.major < floor:
+            validity = "decayed"
+        elif max(xa * xa + xm * xm, xb * xb + xn * xn) > self._clip2:
+            validity = "clipped"
+        elif self._since_reset < self._pickoff.settling_time or last is None:
+            validity = "start-up"
+        else:
+            validity = "ok"
+        rate_var, angle_var = self._white_variances(max(reading.major, floor), dt)
+        if validity == "decayed" or (self._was_decayed and validity != "contact"):
+            # never a rate from a pattern below the floor: output the readout's noise and
+            # keep the angle output the integral of the rate output; re-reference on recovery
+            out_rate = math.sqrt(rate_var) * float(self._readout_rng.standard_normal())
+            out_rate = max(-self._range(), min(self._range(), out_rate))
+            self._out_angle += out_rate * dt
+            self._angle_offset = self._out_angle - reading.estimated_angle
+            self._was_decayed = validity == "decayed"
+            if validity == "ok":
+                validity = "decayed"         # the first sample back: re-acquired
+            rate_var, angle_var = self._white_variances(max(reading.major, 1e-12), dt)
+        else:
+            out_rate = max(-self._range(), min(self._range(), reading.estimated_rate))
+            self._out_angle = reading.estimated_angle + self._angle_offset
+        valid = validity == "ok"
+        if not valid:
+            big = self._range() ** 2
+            rate_var, angle_var = rate_var + big, angle_var + big
+        r = reading
+        reading = Reading(r.major, r.quadrature, r.energy, r.momentum, r.modal_angle,
+                          r.physical_angle, self._out_angle, out_rate, r.contact_amplitude)
         return Sample(time=self.time, reading=reading, true_rate=rate,
-                      true_angle=self.true_angle, ideal_rate=ideal, drift=drift,
-                      rate_variance=rate_var, angle_variance=angle_var,
-                      status=self._stepper.status)
+                      true_angle=self.true_angle, ideal_rate=ideal, drift=ideal - rate,
+                      rate_variance=min(rate_var, MAX_VARIANCE),
+                      angle_variance=min(angle_var, MAX_VARIANCE),
+                      status=self._stepper.status, valid=valid, validity=validity)
 
-    def _readout_dt(self) -> float:
-        return 1.0 / float(self._params["publish_rate"])
+    def _range(self) -> float:
+        return float(self._params["readout.output_range"])
+
+    def _white_variances(self, amplitude: float, dt: float) -> tuple[float, float]:
+        """White part of the noise model at major axis ``amplitude``: variance of the rate
+        output over an output interval [(rad/s)^2] and of the angle estimate [rad^2]."""
+        arw = float(self._params["noise.angle_random_walk"])
+        inv_r2 = 1.0 / (amplitude * amplitude)
+        thermal = self._thermal_coef * inv_r2          # = free_angle_diffusion / eta^2
+        dt_out = dt if dt > 0.0 else 1.0 / float(self._params["publish_rate"])
+        angle_white = self._angle_coef * inv_r2        # = PickoffChain.angle_variance
+        if self._rho_key != dt_out:
+            self._rho, self._rho_key = self._pickoff.correlation(dt_out), dt_out
+        rho = self._rho
+        rate_var = ((arw * arw + thermal) / dt_out
+                    + 2.0 * angle_white * (1.0 - rho) / (dt_out * dt_out) + VARIANCE_FLOOR)
+        angle_var = (arw * arw + thermal) * self._since_reset + angle_white + VARIANCE_FLOOR
+        return rate_var, angle_var
 
     def health(self, sample: Sample) -> Health:
         """OK / WARN / ERROR for a sample (see :func:`~mrig_sim.sensor.readout.assess_health`)."""
-        return assess_health(sample.reading, sample.status, self._model.rest_growth_rate)
+        return assess_health(sample.reading, sample.status, self._model.rest_growth_rate,
+                             sample.validity)
 

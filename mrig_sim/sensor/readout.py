@@ -123,8 +123,10 @@ class Health:
         return "; ".join(self.messages) if self.messages else "resonator oscillating normally"
 
 
-def assess_health(reading: Reading, stepper_status: str, rest_growth_rate: float) -> Health:
-    """Health of the resonator from a reading, the integrator status and the pump margin."""
+def assess_health(reading: Reading, stepper_status: str, rest_growth_rate: float,
+                  validity: str = "ok") -> Health:
+    """Health of the resonator from a reading, the integrator status, the pump margin and
+    the data-valid state (``ok`` or why not: start-up, decayed, clipped, contact)."""
     if stepper_status == "contact" or not math.isfinite(reading.major):
         return Health("ERROR", ("contact: the rim reached the electrodes (|C| or |S| >= 1); "
                                 "call ~/reset after lowering the voltages",))
@@ -138,4 +140,7 @@ def assess_health(reading: Reading, stepper_status: str, rest_growth_rate: float
     if rest_growth_rate < 0.0:
         msgs.append(f"pump below threshold (small oscillations decay at "
                     f"{-rest_growth_rate:.1f} 1/s)")
+    if validity != "ok":
+        msgs.append(f"data not valid ({validity})" + (
+            ": the rate output is readout noise, not a rate" if validity == "decayed" else ""))
     return Health("WARN" if msgs else "OK", tuple(msgs))

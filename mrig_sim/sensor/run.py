@@ -20,8 +20,10 @@ from scipy.integrate import solve_ivp
 
 from mrig_sim.dynamics.analytic import free_precession_rate, instantaneous_precession_rate
 from mrig_sim.dynamics.model import GyroModel
+from mrig_sim.dynamics.noise import fast_force_covariance, integrate_fast_with_noise
 from mrig_sim.dynamics.stepper import SlowFlowStepper
 
+from .core import THERMAL_STREAM
 from .profiles import RateProfile
 from .readout import DECAYED_AMPLITUDE, readout_arrays
 
@@ -88,7 +90,7 @@ def simulate(params: Mapping[str, object], profile: RateProfile, duration: float
     n_out = int(math.floor(duration * output_rate + 1e-9))
     times = np.arange(n_out + 1) / output_rate
     x0 = gyro.initial_state()
-    advance = (_averaged_advancer if model == "averaged" else _full_advancer)(gyro, x0)
+    advance = (_averaged_advancer if model == "averaged" else _full_advancer)(gyro, x0, params)
     piecewise_constant = profile.kind in ("steps", "constant")
     states, angles, rates = [tuple(x0)], [0.0], [profile.rate(0.0)]
     status = "ok"
@@ -179,7 +181,8 @@ class _Advancer(Protocol):
     def state(self) -> np.ndarray: ...
 
 
-def _averaged_advancer(gyro: GyroModel, x0: np.ndarray) -> _Advancer:
+def _averaged_advancer(gyro: GyroModel, x0: np.ndarray,
+                       params: Mapping[str, object] | None = None) -> _Advancer:
     stepper = SlowFlowStepper(gyro.flow, x0, max_step=gyro.max_step)
 
     class Averaged:
@@ -192,8 +195,19 @@ def _averaged_advancer(gyro: GyroModel, x0: np.ndarray) -> _Advancer:
     return Averaged()
 
 
-def _full_advancer(gyro: GyroModel, x0: np.ndarray) -> _Advancer:
+def _full_advancer(gyro: GyroModel, x0: np.ndarray,
+                   params: Mapping[str, object] | None = None) -> _Advancer:
+    """The fast modal ODE: DOP853 without noise; with ``noise.thermomechanical`` a fixed-step
+    RK4 with the fluctuation-dissipation force (:func:`integrate_fast_with_noise`)."""
     system = gyro.system
+    thermal = None
+    if params is not None and params["noise.thermomechanical"] and float(
+            params["environment.temperature"]) > 0.0:
+        cov = fast_force_covariance(system, gyro.config.geometry.gap,
+                                    float(params["environment.temperature"]),
+                                    gyro.coefficients.modal_mass, 1.0)
+        thermal = (np.linalg.cholesky(cov),
+                   np.random.default_rng([int(params["seed"]), THERMAL_STREAM]))
     w, nu = system.omega, system.nu
     y = np.array([x0[0], x0[2], nu * x0[1], nu * x0[3]])   # psi = 0 at t = 0
     holder = {"y": y, "tau": 0.0}
@@ -207,6 +221,12 @@ def _full_advancer(gyro: GyroModel, x0: np.ndarray) -> _Advancer:
     class Full:
         def __call__(self, t0, t1, r0, r1):
             tau0, tau1 = w * t0, w * t1
+            if thermal is not None:
+                holder["y"] = integrate_fast_with_noise(system, holder["y"], tau0, tau1, r0, r1,
+                                                        thermal[0], thermal[1])
+                holder["tau"] = tau1
+                return "contact" if max(abs(holder["y"][0]), abs(holder["y"][1])) >= 1.0 \
+                    else "ok"
 
             def rhs(tau, yy):
                 frac = (tau - tau0) / (tau1 - tau0)
