@@ -57,8 +57,30 @@ mrig_gyro:
     noise:
       # white rate noise added to the readout, as angle random walk (0: the deterministic physics only; 2.9e-6 rad/s^0.5 = 0.01 deg/h^0.5)
       angle_random_walk: 0.0  # [0, 1] rad/s^0.5
+      # thermomechanical (fluctuation-dissipation) force noise on both modes, 4 k_B T m omega / Q per mode (docs/model.md section 11)
+      thermomechanical: true  # true or false
+      # pick-off amplifier current noise and ADC quantisation noise in the readout (docs/model.md section 12)
+      readout: true  # true or false
     # seed of every random source (noise)
     seed: 0  # [0, 2147483647]
+    environment:
+      # temperature of the resonator (sets the thermomechanical noise)
+      temperature: 300.0  # [0, 2000] K
+    readout:
+      # DC bias of the two pick-off electrodes (at the C and the S antinode)
+      bias_voltage: 10.0  # (0, 200] V
+      # input-referred current noise of the pick-off transimpedance amplifier at the resonance (default: e_n 2 pi f C_in = 7 nV/Hz^0.5 x 2 pi x 4.53 MHz x 10 pF, OPA656-class op-amp)
+      current_noise_density: 2.0e-12  # [0, 1e-06] A/Hz^0.5
+      # resolution of the pick-off ADC (bipolar, +-readout.adc_full_scale)
+      adc_bits: 16  # [4, 32]
+      # ADC full scale as pick-off current amplitude (a larger signal clips: data not valid)
+      adc_full_scale: 5.0e-05  # (0, 1] A
+      # ADC sample rate (spreads the quantisation noise over half of it)
+      adc_sample_rate: 2.0e+07  # [1000, 1e+10] Hz
+      # -3 dB bandwidth of the first-order low-pass after the demodulator
+      bandwidth: 100.0  # (0, 100000] Hz
+      # full scale of the rate output; larger values are clipped
+      output_range: 100.0  # (0, 10000] rad/s
     # rate of the imu output and of the integration steps
     publish_rate: 200.0  # [1, 5000] Hz
     # frame_id of the published Imu (REP 145)

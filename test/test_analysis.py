@@ -16,6 +16,7 @@ from mrig_sim.cli.main import main
 from mrig_sim.params import ParameterSet
 from mrig_sim.recording.batch import write_batch_bag
 from mrig_sim.sensor.profiles import parse_profile
+from mrig_sim.sensor.core import PHYSICS_NOISE_OFF
 
 #: the keys the issue asks for in every segment
 SEGMENT_KEYS = {"t_start", "t_end", "true_rate_rad_s", "measured_precession_rate_rad_s",
@@ -27,7 +28,7 @@ STEPS = "steps:0@0,2@0.5,-3@1.0,0@1.5,0.7@2.0"
 @pytest.fixture(scope="module")
 def ideal(tmp_path_factory):
     path = tmp_path_factory.mktemp("ideal") / "bag"
-    write_batch_bag(path, ParameterSet(), parse_profile(STEPS, 2.5), 2.5, 100.0)
+    write_batch_bag(path, ParameterSet(PHYSICS_NOISE_OFF), parse_profile(STEPS, 2.5), 2.5, 100.0)
     return path
 
 
@@ -79,7 +80,7 @@ def test_large_quadrature_drifts_as_eq_4_7_with_the_right_sign(tmp_path, sign):
     matches (4.7) to 1e-6 and the drift has the sign of -(omega A8 / 4) r q / eta.
     (With detuning 0 the static softening turns A and B at +-435 rad/s in the averaging
     frame; RK4 needs max_step 5e-5 s for 1e-6 -- the default 2.5e-4 s gives 1.6e-5.)"""
-    params = ParameterSet({"excitation.ac_voltage": 0.0, "excitation.dc_voltage": 5.0,
+    params = ParameterSet({**PHYSICS_NOISE_OFF, "excitation.ac_voltage": 0.0, "excitation.dc_voltage": 5.0,
                            "resonator.quality_factor": 1e12, "integration.max_step": 5e-5,
                            "excitation.detuning_mode": "fixed", "excitation.detuning": 0.0})
     x0 = [0.45, 0.0, 0.0, 0.15 * sign]          # A = (a+n)/2, B = (a-n)/2: q = |A| - |B|
@@ -108,7 +109,7 @@ def test_defect_drift_has_the_sign_of_the_lock_in_deficit(tmp_path, rate):
     """A density defect pulls the pattern towards its axis: above the lock-in rate the pattern
     lags (|measured| < |eta Omega|), so the rate output is too small and the drift has the
     sign opposite to the rate; eq. (4.7) does not explain it (unexplained drift)."""
-    params = ParameterSet({"defects.density_amplitude": 1e-6})
+    params = ParameterSet({**PHYSICS_NOISE_OFF, "defects.density_amplitude": 1e-6})
     write_batch_bag(tmp_path / "bag", params, parse_profile(f"constant:{rate}"), 1.5, 200.0)
     rep = analyze(read_bag(tmp_path / "bag")).report
     (s,) = rep["segments"]
@@ -124,7 +125,7 @@ def test_defect_drift_has_the_sign_of_the_lock_in_deficit(tmp_path, rate):
 def test_parameter_epochs_split_segments(tmp_path):
     """A recorded parameter change starts a new epoch: same rate, two segments, each with its
     own parameters; a defect switched on mid-run shows up as drift only after it."""
-    write_batch_bag(tmp_path / "bag", ParameterSet(), parse_profile("constant:20"), 1.5, 100.0,
+    write_batch_bag(tmp_path / "bag", ParameterSet(PHYSICS_NOISE_OFF), parse_profile("constant:20"), 1.5, 100.0,
                     changes=[(0.5, {"excitation.dc_voltage": 11.0}),
                              (1.0, {"defects.density_amplitude": 1e-6})])
     data = read_bag(tmp_path / "bag")
@@ -171,7 +172,7 @@ def test_cli_json_plots_and_tolerances(ideal, tmp_path, capsys):
 
 def test_namespaced_bag_and_settle_option(tmp_path):
     """Topics are found by suffix (a node in a namespace); --settle moves the fit window."""
-    write_batch_bag(tmp_path / "bag", ParameterSet(), parse_profile("constant:1"), 1.0, 50.0,
+    write_batch_bag(tmp_path / "bag", ParameterSet(PHYSICS_NOISE_OFF), parse_profile("constant:1"), 1.0, 50.0,
                     namespace="/robot")
     data = read_bag(tmp_path / "bag")
     assert data.names["imu"] == "/robot/imu" and data.node_name == "/robot/mrig_gyro"

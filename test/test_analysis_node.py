@@ -18,6 +18,7 @@ from mrig_sim.cli.main import main
 from mrig_sim.params import ParameterSet
 from mrig_sim.recording.batch import write_batch_bag
 from mrig_sim.sensor.profiles import parse_profile
+from mrig_sim.sensor.core import PHYSICS_NOISE_OFF
 
 pytestmark = pytest.mark.ros
 
@@ -36,7 +37,7 @@ def node_bag(tmp_path_factory):
     # time.max_jump 1 s: a stall of the (shared, loaded) test machine is integrated in full
     # instead of being clamped, so that only timing jitter separates the two bags
     params = write_params_file(root / "p.yaml", {
-        "publish_rate": 100.0, "rate_input.source": "profile", "rate_input.profile": PROFILE,
+        **PHYSICS_NOISE_OFF, "publish_rate": 100.0, "rate_input.source": "profile", "rate_input.profile": PROFILE,
         "recording.enabled": True, "recording.path": str(bag), "time.max_jump": 1.0})
     with NodeProcess(params) as proc:
         assert proc.wait_for_output("mrig_gyro up", timeout=30.0), proc.output()
@@ -49,7 +50,7 @@ def node_bag(tmp_path_factory):
 @pytest.fixture(scope="module")
 def batch_bag(tmp_path_factory):
     path = tmp_path_factory.mktemp("batch") / "batch_bag"
-    write_batch_bag(path, ParameterSet({"time.max_jump": 1.0}), parse_profile(PROFILE), RUN_S,
+    write_batch_bag(path, ParameterSet({**PHYSICS_NOISE_OFF, "time.max_jump": 1.0}), parse_profile(PROFILE), RUN_S,
                     100.0)
     return path
 
@@ -81,7 +82,7 @@ def test_node_and_batch_bags_agree_statistically(node_bag, batch_bag, capsys):
 
 def test_statistical_rule_detects_a_one_percent_dc_voltage_change(node_bag, tmp_path):
     other = tmp_path / "dc"
-    write_batch_bag(other, ParameterSet({"time.max_jump": 1.0, "excitation.dc_voltage": 10.1}),
+    write_batch_bag(other, ParameterSet({**PHYSICS_NOISE_OFF, "time.max_jump": 1.0, "excitation.dc_voltage": 10.1}),
                     parse_profile(PROFILE), RUN_S, 100.0)
     rep = compare_bags(node_bag, other)
     assert not rep["passed"]

@@ -18,6 +18,7 @@ from mrig_sim.params import ALL_SPECS, ParameterSet
 from mrig_sim.recording.batch import qualified, write_batch_bag
 from mrig_sim.sensor.profiles import parse_profile
 from mrig_sim.sensor.run import simulate
+from mrig_sim.sensor.core import PHYSICS_NOISE_OFF
 
 PROFILE = "steps:0@0,1.5@0.4,-2@0.8"
 
@@ -45,7 +46,7 @@ def payloads(mcap_path):
 @pytest.fixture(scope="module")
 def batch(tmp_path_factory):
     path = tmp_path_factory.mktemp("batch") / "run"
-    run = write_batch_bag(path, ParameterSet({"seed": 3}), parse_profile(PROFILE, 1.2), 1.2,
+    run = write_batch_bag(path, ParameterSet({**PHYSICS_NOISE_OFF, "seed": 3}), parse_profile(PROFILE, 1.2), 1.2,
                           50.0)
     return run
 
@@ -53,7 +54,7 @@ def batch(tmp_path_factory):
 def test_layout_matches_the_node_recorder(batch, tmp_path):
     """Same topics, types and offered QoS as a bag the node's recorder writes, plus the input
     rate; custom_data has the node's keys, with mrig_sim_source = simulate."""
-    params = ParameterSet({"seed": 3, "publish_rate": 50.0})
+    params = ParameterSet({**PHYSICS_NOISE_OFF, "seed": 3, "publish_rate": 50.0})
     names = {key: qualified(spec.name) for key, spec in TOPICS.items()}
     rec = NodeRecorder.open(str(tmp_path / "node"), params, names, "/mrig_gyro", 0)
     rec.close()
@@ -104,7 +105,7 @@ def test_stamps_counts_and_content(batch):
 
 
 def test_same_inputs_give_byte_identical_bags(tmp_path):
-    params = ParameterSet({"noise.angle_random_walk": 1e-4, "seed": 11})
+    params = ParameterSet({**PHYSICS_NOISE_OFF, "noise.angle_random_walk": 1e-4, "seed": 11})
     profile = parse_profile(PROFILE, 1.0)
     a = write_batch_bag(tmp_path / "a" / "run", params, profile, 1.0, 40.0)
     b = write_batch_bag(tmp_path / "b" / "run", params, profile, 1.0, 40.0)
@@ -127,7 +128,7 @@ def test_same_inputs_give_byte_identical_bags(tmp_path):
 
 def test_agrees_with_the_array_batch_run(tmp_path):
     """The bag writer and sensor.run.simulate are two consumers of the same model."""
-    params = ParameterSet({"defects.density_amplitude": 1e-7})
+    params = ParameterSet({**PHYSICS_NOISE_OFF, "defects.density_amplitude": 1e-7})
     profile = parse_profile(PROFILE, 1.2)
     run = write_batch_bag(tmp_path / "run", params, profile, 1.2, 100.0)
     res = simulate(params, profile, 1.2, 100.0)
@@ -140,7 +141,7 @@ def test_agrees_with_the_array_batch_run(tmp_path):
 
 
 def test_parameter_changes_and_namespace(tmp_path):
-    run = write_batch_bag(tmp_path / "run", ParameterSet(), parse_profile("constant:1"), 1.0,
+    run = write_batch_bag(tmp_path / "run", ParameterSet(PHYSICS_NOISE_OFF), parse_profile("constant:1"), 1.0,
                           50.0, changes=[(0.5, {"excitation.dc_voltage": 12})],
                           namespace="/robot/gyro")
     custom, msgs = read_all(run.path)
@@ -159,11 +160,11 @@ def test_parameter_changes_and_namespace(tmp_path):
 def test_bad_arguments(tmp_path):
     profile = parse_profile("constant:1")
     with pytest.raises(ValueError, match="duration"):
-        write_batch_bag(tmp_path / "a", ParameterSet(), profile, -1.0)
+        write_batch_bag(tmp_path / "a", ParameterSet(PHYSICS_NOISE_OFF), profile, -1.0)
     with pytest.raises(ValueError, match="outside the run"):
-        write_batch_bag(tmp_path / "b", ParameterSet(), profile, 1.0, changes=[(2.0, {})])
+        write_batch_bag(tmp_path / "b", ParameterSet(PHYSICS_NOISE_OFF), profile, 1.0, changes=[(2.0, {})])
     with pytest.raises(ValueError, match="rate input"):
-        write_batch_bag(tmp_path / "c", ParameterSet(), profile, 1.0,
+        write_batch_bag(tmp_path / "c", ParameterSet(PHYSICS_NOISE_OFF), profile, 1.0,
                         changes=[(0.5, {"rate_input.profile": "constant:2"})])
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
 
@@ -171,7 +172,8 @@ def test_bad_arguments(tmp_path):
 def test_cli_simulate_out(tmp_path, capsys):
     bag = tmp_path / "bag"
     assert main(["simulate", "--rate-profile", "constant:0.5", "--duration", "0.5", "--out",
-                 str(bag), "--output-rate", "40", "--seed", "5", "--quiet", "--json"]) == 0
+                 str(bag), "--output-rate", "40", "--seed", "5", "--quiet", "--json",
+                 "--set", "noise.thermomechanical=false", "--set", "noise.readout=false"]) == 0
     import json  # noqa: PLC0415
 
     s = json.loads(capsys.readouterr().out)

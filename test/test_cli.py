@@ -58,7 +58,9 @@ def test_coefficients_json_and_set(capsys):
 def test_simulate_json_and_csv(capsys, tmp_path):
     csv = tmp_path / "run.csv"
     code, out, _ = run(["simulate", "--rate-profile", "steps:0@0,1@0.2", "--duration", "0.4",
-                        "--json", "--csv", str(csv), "--quiet"], capsys)
+                        "--json", "--csv", str(csv), "--quiet",
+                        "--set", "noise.thermomechanical=false", "--set", "noise.readout=false"],
+                       capsys)
     assert code == 0
     s = json.loads(out)
     assert s["status"] == "ok"

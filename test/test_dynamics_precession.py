@@ -20,6 +20,7 @@ from mrig_sim.resonator.parameters import Defects, Excitation
 from mrig_sim.resonator.reduction import modal_coefficients
 from mrig_sim.sensor.profiles import parse_profile
 from mrig_sim.sensor.run import simulate
+from mrig_sim.sensor.core import PHYSICS_NOISE_OFF
 
 
 def run_theta(flow, x0, rate, duration, dt=1e-3):
@@ -71,7 +72,7 @@ def test_nonlinear_drift_matches_eq_4_7(table1_basis):
 
 
 def test_default_configuration_sustains_a_precessing_standing_wave():
-    params = ParameterSet()
+    params = ParameterSet(PHYSICS_NOISE_OFF)
     res = simulate(params, parse_profile("constant:10"), 0.5, 1000.0)
     assert res.status == "ok"
     assert res.major[-1] > 0.3 and abs(res.quadrature[-1]) < 1e-9
@@ -89,7 +90,7 @@ def test_parametric_excitation_keeps_eta_omega_on_the_ideal_disk(updates, rate):
     (C, S); in the frame turning at eta Omega the Coriolis term cancels exactly (first-order
     averaging), so the locked pumped wave precesses at eta Omega whatever W, dW, Omega are
     (docs/model.md, section 6).  The residual ~1e-9 relative is the RK4 error."""
-    params = ParameterSet().updated(updates)
+    params = ParameterSet(PHYSICS_NOISE_OFF).updated(updates)
     res = simulate(params, parse_profile(f"constant:{rate}"), 0.4, 500.0)
     assert res.status == "ok"
     ratio = res.summary["measured_precession_rate_rad_s"] / (res.model.coefficients.eta * rate)
@@ -107,7 +108,7 @@ def test_defects_lock_the_pattern_below_a_threshold_rate():
     """A density defect splits the pair; with the pump it pins the pattern to an axis when
     |eta Omega| is below a lock-in rate (Adler-like), and the mean rate tends to eta Omega
     well above it, the deficit falling like (lock-in / eta Omega)^2."""
-    params = ParameterSet({"defects.density_amplitude": 1e-6})
+    params = ParameterSet({**PHYSICS_NOISE_OFF, "defects.density_amplitude": 1e-6})
     eta = GyroModel.from_parameters(params).coefficients.eta
     locked, _ = mean_rate(params, 2.0, 2.0, 1.0)
     assert abs(locked) < 0.05 * abs(eta * 2.0)
@@ -118,10 +119,10 @@ def test_defects_lock_the_pattern_below_a_threshold_rate():
 
 
 def test_status_decayed_below_threshold_and_contact_above():
-    low = simulate(ParameterSet({"excitation.ac_voltage": 1.0}), parse_profile("constant:1"),
+    low = simulate(ParameterSet({**PHYSICS_NOISE_OFF, "excitation.ac_voltage": 1.0}), parse_profile("constant:1"),
                    0.2, 1000.0)
     assert low.status == "decayed" and "threshold" in low.message
-    high = simulate(ParameterSet({"excitation.ac_voltage": 12.0}), parse_profile("constant:1"),
+    high = simulate(ParameterSet({**PHYSICS_NOISE_OFF, "excitation.ac_voltage": 12.0}), parse_profile("constant:1"),
                     0.5, 1000.0)
     assert high.status == "contact" and "contact" in high.message
     assert high.summary["amplitude_max"] >= 1.0
@@ -145,7 +146,7 @@ def test_phase_reduction_explains_the_defect_drift():
     one away from the lock-in bifurcation (first-order reduction: error O(F/relaxation rate))."""
     from mrig_sim.dynamics.analytic import phase_reduction
 
-    params = ParameterSet()
+    params = ParameterSet(PHYSICS_NOISE_OFF)
     ideal = GyroModel.from_parameters(params)
     steady = steady_standing_wave(ideal)
     amps = []
@@ -179,7 +180,7 @@ def test_batch_readout_equals_the_node_core_readout():
     same estimates for the same profile: one model, one readout formula."""
     from mrig_sim.sensor.core import GyroCore
 
-    params = ParameterSet({"defects.density_amplitude": 2e-7, "publish_rate": 200.0})
+    params = ParameterSet({**PHYSICS_NOISE_OFF, "defects.density_amplitude": 2e-7, "publish_rate": 200.0})
     res = simulate(params, parse_profile("steps:0@0,3@0.2,-2@0.6"), 1.0, 200.0)
     core = GyroCore(params)
     prof = parse_profile("steps:0@0,3@0.2,-2@0.6")

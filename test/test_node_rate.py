@@ -24,6 +24,7 @@ from nav_msgs.msg import Odometry  # noqa: E402
 from sensor_msgs.msg import Imu  # noqa: E402
 
 from mrig_sim.node.harness import RunningNode, stamp_seconds  # noqa: E402
+from mrig_sim.sensor.core import PHYSICS_NOISE_OFF  # noqa: E402
 
 #: bound on the difference of the delivery latencies (publish -> node callback, on the node
 #: clock) of the first and the last message of a rate phase on loopback DDS. The node applies a
@@ -60,7 +61,7 @@ def yaw_of(imu) -> float:
 
 @pytest.mark.parametrize("defect", [0.0, 3e-8], ids=["ideal", "stiffness_defect"])
 def test_constant_rate_gives_yaw_within_model_drift(tmp_path, defect):
-    values = {"publish_rate": 200.0, "defects.stiffness_amplitude": defect,
+    values = {**PHYSICS_NOISE_OFF, "publish_rate": 200.0, "defects.stiffness_amplitude": defect,
               "noise.angle_random_walk": 1e-5, "rate_input.timeout": 0.5,
               "frame_id": "gyro_frame"}
     with RunningNode(tmp_path, values) as run:
@@ -133,8 +134,10 @@ def test_constant_rate_gives_yaw_within_model_drift(tmp_path, defect):
         assert np.count_nonzero(oc - np.diag(np.diag(oc))) == 0
         assert av[0, 0] == av[1, 1] == u and 0.0 < av[2, 2] < u
         assert oc[0, 0] == oc[1, 1] == u and 0.0 < oc[2, 2] < u
-    yaw_var = np.array([m.orientation_covariance[8] for m in imus])
-    assert yaw_var[-1] > yaw_var[0]                           # grows with time since reset
+    # sample 0 is flagged start-up (data not valid: output range^2 added); from then on the
+    # yaw variance grows with time since reset
+    yaw_var = np.array([m.orientation_covariance[8] for m in imus])[1:]
+    assert yaw_var[-1] > yaw_var[0]
     if defect == 0.0:
         assert np.all(np.diff(yaw_var) >= 0.0)
     # timing of the stream: stamps are the node clock, about 1/publish_rate apart

@@ -19,6 +19,7 @@ if os.environ.get("MRIG_SIM_NETNS") != "1":
 from rosgraph_msgs.msg import Clock  # noqa: E402
 
 from mrig_sim.node.harness import RunningNode, stamp_seconds  # noqa: E402
+from mrig_sim.sensor.core import PHYSICS_NOISE_OFF  # noqa: E402
 
 RATE = 0.5   # rad/s, profile constant:0.5
 
@@ -28,7 +29,7 @@ def yaw_of(imu) -> float:
 
 
 def test_sim_time_follows_clock_pauses_and_clamps(tmp_path):
-    values = {"use_sim_time": True, "publish_rate": 100.0, "rate_input.source": "profile",
+    values = {**PHYSICS_NOISE_OFF, "use_sim_time": True, "publish_rate": 100.0, "rate_input.source": "profile",
               "rate_input.profile": f"constant:{RATE}", "time.max_jump": 0.1}
     with RunningNode(tmp_path, values, wait_key=None,
                      topics=("imu", "rate", "diagnostics")) as run:

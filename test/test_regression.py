@@ -14,7 +14,8 @@ from mrig_sim.cli.main import main
 
 DATA = Path(__file__).parent / "data"
 BASE = ["simulate", "--rate-profile", "steps:0@0,1@0.3,-1@0.6", "--duration", "0.9",
-        "--output-rate", "40", "--quiet"]
+        "--output-rate", "40", "--quiet", "--set", "noise.thermomechanical=false",
+        "--set", "noise.readout=false"]
 
 
 @pytest.mark.parametrize("ref", REFERENCES, ids=[r.name for r in REFERENCES])

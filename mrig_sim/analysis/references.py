@@ -29,21 +29,25 @@ class Reference:
         return "mrig-sim " + " ".join(self.command(f"{out}/{self.name}")[:-1])
 
 
+#: the references are the deterministic model plus, in ``steps``, the seeded datasheet ARW:
+#: the physical noise sources (thermomechanical, readout chain) are off in every one
+NOISE_OFF = ("--set", "noise.thermomechanical=false", "--set", "noise.readout=false")
+
 REFERENCES: tuple[Reference, ...] = (
     Reference("steps", "ideal disk; rate steps through zero and both signs; seeded angle "
                        "random walk 1e-4 rad/s^0.5 (checks the seeded noise too)",
               ("--rate-profile", "steps:0@0,2@0.4,-3@0.8,0@1.2", "--duration", "1.6",
-               "--output-rate", "25", "--set", "noise.angle_random_walk=1e-4", "--seed", "7")),
+               "--output-rate", "25", "--set", "noise.angle_random_walk=1e-4", "--seed", "7", *NOISE_OFF)),
     Reference("defects", "density (1e-6 at 0.3 rad) and stiffness (5e-7 at 1.1 rad) defects "
                          "at 30 rad/s: split pair, quadrature, defect drift",
               ("--rate-profile", "constant:30", "--duration", "1.0", "--output-rate", "25",
                "--set", "defects.density_amplitude=1e-6", "--set", "defects.density_angle=0.3",
                "--set", "defects.stiffness_amplitude=5e-7",
-               "--set", "defects.stiffness_angle=1.1")),
+               "--set", "defects.stiffness_angle=1.1", *NOISE_OFF)),
     Reference("threshold", "near the pump threshold: dW = 1.8 V (starting voltage 1.733 V at "
                            "W = 10 V), slow growth from 0.05 of the gap, 1 rad/s",
               ("--rate-profile", "constant:1", "--duration", "1.0", "--output-rate", "25",
-               "--set", "excitation.ac_voltage=1.8")),
+               "--set", "excitation.ac_voltage=1.8", *NOISE_OFF)),
 )
 
 

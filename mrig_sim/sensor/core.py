@@ -51,6 +51,8 @@ STRUCTURE_NAMES = frozenset(n for n, s in SPECS_BY_NAME.items() if s.group == "s
 VARIANCE_FLOOR = 1e-12
 #: cap of the reported variances (finite in the message for any amplitude)
 MAX_VARIANCE = 1e12
+#: the physical noise sources off: the deterministic model (regression references, exact tests)
+PHYSICS_NOISE_OFF = {"noise.thermomechanical": False, "noise.readout": False}
 #: seed-stream index of each random source (``default_rng([seed, index])``)
 THERMAL_STREAM, READOUT_STREAM = 1, 2
 
@@ -132,6 +134,7 @@ class GyroCore:
         self._out_angle = 0.0
         self._angle_offset = 0.0
         self._was_decayed = False
+        self._lost_rate_var = self._lost_angle_var = 0.0
         self._last_sample_time: float | None = None
 
     # -- parameters ------------------------------------------------------------------------
@@ -246,12 +249,18 @@ class GyroCore:
             self._was_decayed = validity == "decayed"
             if validity == "ok":
                 validity = "decayed"         # the first sample back: re-acquired
-            rate_var, angle_var = self._white_variances(max(reading.major, 1e-12), dt)
+            rate_var, _ = self._white_variances(max(reading.major, 1e-12), dt)
+            # peak hold while lost (the estimated amplitude is noise itself), and the angle
+            # uncertainty integrates the output noise: both grow until re-acquired
+            self._lost_rate_var = max(self._lost_rate_var, rate_var + self._range() ** 2)
+            self._lost_angle_var += self._lost_rate_var * dt * dt
+            rate_var, angle_var = self._lost_rate_var, self._lost_angle_var
         else:
+            self._lost_rate_var, self._lost_angle_var = 0.0, 0.0
             out_rate = max(-self._range(), min(self._range(), reading.estimated_rate))
             self._out_angle = reading.estimated_angle + self._angle_offset
         valid = validity == "ok"
-        if not valid:
+        if not valid and self._lost_rate_var == 0.0:
             big = self._range() ** 2
             rate_var, angle_var = rate_var + big, angle_var + big
         r = reading

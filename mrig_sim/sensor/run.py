@@ -1,10 +1,11 @@
 """Batch run of the virtual gyro without a ROS graph (``mrig-sim simulate``).
 
-The same core as the node: a :class:`~mrig_sim.dynamics.model.GyroModel`, the
-:class:`~mrig_sim.dynamics.stepper.SlowFlowStepper` (``model="averaged"``) or the fast modal
-ODE (``model="full"``, :func:`scipy.integrate.solve_ivp`, slow: ~1e5 fast periods per second
-of simulated time at 4.5 MHz), the :class:`~mrig_sim.sensor.readout.GyroReadout` and a
-:class:`~mrig_sim.sensor.profiles.RateProfile`.  Output samples are taken every
+``model="averaged"``: the node's :class:`~mrig_sim.sensor.core.GyroCore` driven exactly as
+the batch bag drives it (same stamps, profile segments, seeded noise, readout chain and
+data-valid flag), so ``--csv``/``--json`` and the bag carry the same output.
+``model="full"``: the fast modal ODE (:func:`scipy.integrate.solve_ivp`; with thermomechanical
+noise a fixed-step RK4 with the FDT force; slow: ~1e5 fast periods per second of simulated time
+at 4.5 MHz) with the noise-free vectorised readout, for validation.  Output samples are taken every
 ``1/output_rate`` seconds; step boundaries also fall on every jump of the profile.
 """
 
@@ -21,7 +22,7 @@ from scipy.integrate import solve_ivp
 from mrig_sim.dynamics.analytic import free_precession_rate, instantaneous_precession_rate
 from mrig_sim.dynamics.model import GyroModel
 from mrig_sim.dynamics.noise import fast_force_covariance, integrate_fast_with_noise
-from mrig_sim.dynamics.stepper import SlowFlowStepper
+from mrig_sim.params import ParameterSet
 
 from .core import THERMAL_STREAM
 from .profiles import RateProfile
@@ -51,13 +52,21 @@ class RunResult:
     status: str
     message: str
     summary: dict = field(default_factory=dict)
+    rate_variance: np.ndarray | None = None     # reported z-rate variance [(rad/s)^2]
+    angle_variance: np.ndarray | None = None    # reported yaw variance [rad^2]
+    valid: np.ndarray | None = None             # data-valid flag per sample
 
     CSV_COLUMNS = ("t_s", "true_rate_rad_s", "a", "m", "b", "n", "theta_rad", "r", "q",
-                   "estimated_angle_rad")
+                   "estimated_angle_rad", "estimated_rate_rad_s", "rate_variance_rad2_s2",
+                   "data_valid")
 
     def csv_rows(self) -> np.ndarray:
+        n = len(self.time)
+        var = self.rate_variance if self.rate_variance is not None else np.full(n, np.nan)
+        valid = self.valid if self.valid is not None else np.ones(n, dtype=bool)
         return np.column_stack([self.time, self.true_rate, self.state, self.modal_angle,
-                                self.major, self.quadrature, self.estimated_angle])
+                                self.major, self.quadrature, self.estimated_angle,
+                                self.estimated_rate, var, valid.astype(float)])
 
 
 def _last_constant_window(profile: RateProfile, duration: float,
@@ -86,11 +95,13 @@ def simulate(params: Mapping[str, object], profile: RateProfile, duration: float
         raise ValueError(f"--output-rate must be a positive frequency in Hz, got {output_rate!r}")
     if model not in ("averaged", "full"):
         raise ValueError(f"--model must be 'averaged' or 'full', got {model!r}")
+    if model == "averaged":
+        return _simulate_core(params, profile, duration, output_rate, progress)
     gyro = GyroModel.from_parameters(params)
     n_out = int(math.floor(duration * output_rate + 1e-9))
     times = np.arange(n_out + 1) / output_rate
     x0 = gyro.initial_state()
-    advance = (_averaged_advancer if model == "averaged" else _full_advancer)(gyro, x0, params)
+    advance = _full_advancer(gyro, x0, params)
     piecewise_constant = profile.kind in ("steps", "constant")
     states, angles, rates = [tuple(x0)], [0.0], [profile.rate(0.0)]
     status = "ok"
@@ -114,6 +125,52 @@ def simulate(params: Mapping[str, object], profile: RateProfile, duration: float
                    np.array(angles), np.array(rates), status)
 
 
+def _simulate_core(params: Mapping[str, object], profile: RateProfile, duration: float,
+                   output_rate: float, progress: Callable[[float], None] | None) -> RunResult:
+    """The averaged model through :class:`~mrig_sim.sensor.core.GyroCore`, sample for sample
+    as :func:`mrig_sim.recording.batch.write_batch_bag` drives it (same stamps, same segments,
+    same seeded noise): ``--csv``/``--json`` give the bag's output."""
+    from mrig_sim.node.inputs import ProfileRateInput  # noqa: PLC0415 - pure Python, no rclpy
+
+    from .core import GyroCore  # noqa: PLC0415
+
+    pset = params if isinstance(params, ParameterSet) else ParameterSet(params)
+    pset = pset.updated({"publish_rate": float(output_rate), "rate_input.source": "profile",
+                         "rate_input.profile": profile.spec})
+    core = GyroCore(pset)
+    n_out = int(math.floor(duration * output_rate + 1e-9))
+    period_ns = 1e9 / output_rate
+    source = ProfileRateInput(profile, origin=0.0)
+    rows: list[tuple] = []
+    t_prev = 0.0
+    status = "ok"
+    for k in range(n_out + 1):
+        t = int(round(k * period_ns)) / 1e9
+        if k > 0:
+            for t0, t1, r0, r1 in source.segments(t_prev, t):
+                status = core.advance(t1 - t0, r0, r1)
+        t_prev = t
+        s = core.sample()
+        r = s.reading
+        rows.append((t, float(profile.rate(t)), s.true_angle, *core.state, r.modal_angle,
+                     r.major, r.quadrature, r.energy, r.estimated_angle, r.estimated_rate,
+                     r.contact_amplitude, s.rate_variance, s.angle_variance, float(s.valid)))
+        if progress is not None:
+            progress(t)
+        if status != "ok":
+            break
+    arr = np.array(rows)
+    res = RunResult(
+        model=core.model, profile=profile, time=arr[:, 0], true_rate=arr[:, 1],
+        true_angle=np.array([profile.angle(t) for t in arr[:, 0]]), state=arr[:, 3:7],
+        modal_angle=arr[:, 7], major=arr[:, 8], quadrature=arr[:, 9], energy=arr[:, 10],
+        estimated_angle=arr[:, 11], estimated_rate=arr[:, 12], contact_amplitude=arr[:, 13],
+        status=status, message="", rate_variance=arr[:, 14], angle_variance=arr[:, 15],
+        valid=arr[:, 16].astype(bool))
+    _finish(res, duration)
+    return res
+
+
 def _result(gyro: GyroModel, profile: RateProfile, duration: float, t: np.ndarray,
             states: np.ndarray, true_angle: np.ndarray, true_rate: np.ndarray,
             status: str) -> RunResult:
@@ -127,6 +184,13 @@ def _result(gyro: GyroModel, profile: RateProfile, duration: float, t: np.ndarra
         energy=ro["E"], estimated_angle=ro["estimated_angle"],
         estimated_rate=ro["estimated_rate"], contact_amplitude=ro["contact_amplitude"],
         status=status, message="")
+    _finish(res, duration)
+    return res
+
+
+def _finish(res: RunResult, duration: float) -> None:
+    """Status message and summary of a finished run."""
+    gyro, t, status = res.model, res.time, res.status
     if status == "contact":
         res.message = (f"contact at t = {t[-1]:.6g} s: the rim reached the electrodes "
                        f"(max |C|, |S| >= 1); lower excitation.ac_voltage / dc_voltage")
@@ -136,7 +200,6 @@ def _result(gyro: GyroModel, profile: RateProfile, duration: float, t: np.ndarra
                        f"{DECAYED_AMPLITUDE:g} of the gap): the pump is below threshold "
                        f"(growth rate {gyro.rest_growth_rate:.1f} 1/s)")
     res.summary = summarize(res, duration)
-    return res
 
 
 def summarize(res: RunResult, duration: float) -> dict:
@@ -179,20 +242,6 @@ class _Advancer(Protocol):
     def __call__(self, t0: float, t1: float, r0: float, r1: float) -> str: ...
 
     def state(self) -> np.ndarray: ...
-
-
-def _averaged_advancer(gyro: GyroModel, x0: np.ndarray,
-                       params: Mapping[str, object] | None = None) -> _Advancer:
-    stepper = SlowFlowStepper(gyro.flow, x0, max_step=gyro.max_step)
-
-    class Averaged:
-        def __call__(self, t0, t1, r0, r1):
-            return stepper.step(t1 - t0, r0, r1)
-
-        def state(self):
-            return stepper.state_tuple
-
-    return Averaged()
 
 
 def _full_advancer(gyro: GyroModel, x0: np.ndarray,
