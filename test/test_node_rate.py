@@ -134,9 +134,11 @@ def test_constant_rate_gives_yaw_within_model_drift(tmp_path, defect):
         assert np.count_nonzero(oc - np.diag(np.diag(oc))) == 0
         assert av[0, 0] == av[1, 1] == u and 0.0 < av[2, 2] < u
         assert oc[0, 0] == oc[1, 1] == u and 0.0 < oc[2, 2] < u
-    # sample 0 is flagged start-up (data not valid: output range^2 added); from then on the
-    # yaw variance grows with time since reset
-    yaw_var = np.array([m.orientation_covariance[8] for m in imus])[1:]
+    # the first samples are flagged start-up (data not valid: output range^2 = 1e4 added, the
+    # low-pass settles in 5 / (2 pi 100 Hz) = 8 ms); from then on the yaw variance grows with
+    # time since reset
+    yaw_var = np.array([m.orientation_covariance[8] for m in imus])
+    yaw_var = yaw_var[np.argmax(yaw_var < 1e4):]
     assert yaw_var[-1] > yaw_var[0]
     if defect == 0.0:
         assert np.all(np.diff(yaw_var) >= 0.0)
