@@ -57,6 +57,10 @@ mrig_gyro:
     noise:
       # white rate noise added to the readout, as angle random walk (0: the deterministic physics only; 2.9e-6 rad/s^0.5 = 0.01 deg/h^0.5)
       angle_random_walk: 0.0  # [0, 1] rad/s^0.5
+      # datasheet bias instability B: 1/f rate noise whose Allan floor is 0.664 B (IEEE 952; 4.85e-6 rad/s = 1 deg/h)
+      bias_instability: 0.0  # [0, 1] rad/s
+      # datasheet rate random walk K: Allan deviation K sqrt(tau/3) (IEEE 952; 8.08e-8 rad/s^1.5 = 1 deg/h/h^0.5)
+      rate_random_walk: 0.0  # [0, 1] rad/s^1.5
       # thermomechanical (fluctuation-dissipation) force noise on both modes, 4 k_B T m omega / Q per mode (docs/model.md section 11)
       thermomechanical: true  # true or false
       # pick-off amplifier current noise and ADC quantisation noise in the readout (docs/model.md section 12)

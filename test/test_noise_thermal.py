@@ -119,13 +119,14 @@ def test_arw_scales_as_sqrt_temperature():
     assert cold / hot == pytest.approx(0.5, rel=0.15)
 
 
-@pytest.mark.parametrize("extra,rate", [({}, 100.0), ({}, 1000.0),
-                                        ({"integration.max_step": 1.25e-4}, 200.0)],
+@pytest.mark.parametrize("extra,rate", [({"seed": 9}, 100.0), ({"seed": 10}, 1000.0),
+                                        ({"seed": 11, "integration.max_step": 1.25e-4}, 200.0)],
                          ids=["100Hz", "1kHz", "half-max-step"])
 def test_arw_does_not_depend_on_output_rate_or_step(extra, rate):
     """Same ARW (within 15 % of the derived value) at 100 Hz and 1 kHz output and with the
-    internal step halved: the increments scale with sqrt(h)."""
-    sim, pred = _static_arw({"seed": 9, **extra}, rate=rate, duration=30.0)
+    internal step halved: the increments scale with sqrt(h).  Different seeds: independent
+    realisations (with one seed the 100 Hz and 1 kHz runs draw the same sub-step noise)."""
+    sim, pred = _static_arw(extra, rate=rate, duration=30.0)
     assert sim == pytest.approx(pred, rel=0.15)
 
 

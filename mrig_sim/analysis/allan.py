@@ -12,7 +12,7 @@
   open loop under the pump) and ``noise.angle_random_walk`` add in quadrature; the readout
   chain's angle noise (variance s_a, correlation rho = exp(-2 pi B tau), see
   :mod:`mrig_sim.sensor.pickoff`) adds ``s_a (6 - 8 rho + 2 rho^2) / (2 tau^2)``
-  (-> 3 s_a / tau^2, white phase noise).
+  (-> 3 s_a / tau^2, white phase noise); the datasheet terms add (0.664 B)^2 and K^2 tau / 3.
 """
 
 from __future__ import annotations
@@ -101,6 +101,8 @@ def predicted_adev(params: Mapping[str, object], tau: np.ndarray) -> tuple[np.nd
         amp = pred["amplitude"]
         arw2 += pred["open_loop"] ** 2
     var += arw2 / tau
+    var += (FLICKER_FLOOR * float(params["noise.bias_instability"])) ** 2
+    var += float(params["noise.rate_random_walk"]) ** 2 * tau / 3.0
     coeffs = model.coefficients
     chain = PickoffChain.from_parameters(params, coeffs.omega, model.system.nu,
                                          coeffs.mode_number)

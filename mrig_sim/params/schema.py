@@ -127,6 +127,12 @@ SPECS: tuple[ParameterSpec, ...] = (
     _f("noise.angle_random_walk", 0.0, "rad/s^0.5",
        "white rate noise added to the readout, as angle random walk (0: the deterministic "
        "physics only; 2.9e-6 rad/s^0.5 = 0.01 deg/h^0.5)", 0.0, 1.0, group="run"),
+    _f("noise.bias_instability", 0.0, "rad/s",
+       "datasheet bias instability B: 1/f rate noise whose Allan floor is 0.664 B (IEEE 952; "
+       "4.85e-6 rad/s = 1 deg/h)", 0.0, 1.0, group="run"),
+    _f("noise.rate_random_walk", 0.0, "rad/s^1.5",
+       "datasheet rate random walk K: Allan deviation K sqrt(tau/3) (IEEE 952; "
+       "8.08e-8 rad/s^1.5 = 1 deg/h/h^0.5)", 0.0, 1.0, group="run"),
     ParameterSpec("noise.thermomechanical", "bool", True, "",
                   "thermomechanical (fluctuation-dissipation) force noise on both modes, "
                   "4 k_B T m omega / Q per mode (docs/model.md section 11)", group="run"),

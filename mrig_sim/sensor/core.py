@@ -17,7 +17,10 @@ Noise, every source from its own ``numpy`` generator seeded from ``seed``:
 * the pick-off chain's current and ADC noise on the demodulated amplitudes (``noise.readout``,
   :mod:`mrig_sim.sensor.pickoff`), generator ``default_rng([seed, 2])``;
 * the datasheet white rate noise ``noise.angle_random_walk`` [rad/s^0.5] added to the angle
-  estimate as a random walk, generator ``default_rng(seed)`` (as before).
+  estimate as a random walk, generator ``default_rng(seed)`` (as before);
+* the datasheet bias instability and rate random walk (``noise.bias_instability``,
+  ``noise.rate_random_walk``, :mod:`mrig_sim.sensor.datasheet_noise`), integrated into the
+  angle estimate, generator ``default_rng([seed, 3])``; not white, so not in the covariances.
 
 Data validity (:attr:`Sample.valid`, :attr:`Sample.validity`): ``start-up`` (the demodulator's
 low-pass settling after power-on / reset), ``decayed`` (major semi-axis of the estimated orbit
@@ -43,6 +46,7 @@ from mrig_sim.dynamics.stepper import SlowFlowStepper
 from mrig_sim.params import ParameterSet
 from mrig_sim.params.schema import SPECS_BY_NAME
 
+from .datasheet_noise import BiasNoise
 from .pickoff import ChannelNoise, PickoffChain
 from .readout import DECAYED_AMPLITUDE, GyroReadout, Health, Reading, assess_health
 
@@ -54,7 +58,7 @@ MAX_VARIANCE = 1e12
 #: the physical noise sources off: the deterministic model (regression references, exact tests)
 PHYSICS_NOISE_OFF = {"noise.thermomechanical": False, "noise.readout": False}
 #: seed-stream index of each random source (``default_rng([seed, index])``)
-THERMAL_STREAM, READOUT_STREAM = 1, 2
+THERMAL_STREAM, READOUT_STREAM, BIAS_STREAM = 1, 2, 3
 
 
 def thermal_diffusion(model: GyroModel, params: ParameterSet) -> np.ndarray:
@@ -107,9 +111,14 @@ class GyroCore:
         self._rng = np.random.default_rng(seed)
         self._thermal_rng = np.random.default_rng([seed, THERMAL_STREAM])
         self._readout_rng = np.random.default_rng([seed, READOUT_STREAM])
+        self._bias = BiasNoise(float(self._params["noise.bias_instability"]),
+                               float(self._params["noise.rate_random_walk"]),
+                               np.random.default_rng([seed, BIAS_STREAM]))
 
     def _configure_noise(self) -> None:
         """Diffusion of the SDE and the pick-off chain for the current parameters/model."""
+        self._bias.configure(float(self._params["noise.bias_instability"]),
+                             float(self._params["noise.rate_random_walk"]))
         self._diffusion = thermal_diffusion(self._model, self._params)
         self._stepper.set_diffusion(self._diffusion, self._thermal_rng)
         coeffs = self._model.coefficients
@@ -207,6 +216,8 @@ class GyroCore:
         arw = float(self._params["noise.angle_random_walk"])
         if arw > 0.0 and dt > 0.0:
             self._noise_angle += arw * math.sqrt(dt) * float(self._rng.standard_normal())
+        if self._bias.enabled:
+            self._noise_angle += self._bias.advance(dt)       # datasheet bias terms
         return status
 
     def _estimated_state(self, dt: float) -> tuple[float, float, float, float]:
