@@ -23,11 +23,15 @@ mrig_gyro:
       poisson_ratio: 0.266  # (-1, 0.5)
       # mean density rho0
       density: 2329.0  # (0, 100000] kg/m^3
+      # temperature coefficient of E: E(T) = E0 (1 + tc (T - T_ref)); -60 ppm/K for silicon (Hopcroft, Nix, Kenny, J. MEMS 19(2), 2010)
+      youngs_modulus_tc: -6.0e-05  # [-0.01, 0.01] 1/K
     resonator:
       # quality factor Q of the working modes
       quality_factor: 68230.0  # (0, 1e+12]
       # circumferential wave number n of the working mode pair (cos n phi, sin n phi)
       mode_number: 3  # [2, 20]
+      # temperature coefficient of Q: Q(T) = Q0 (1 + tc (T - T_ref)); -1/300 K: the thermoelastic limit Q^-1 ~ E alpha^2 T / C at 300 K (Lifshitz, Roukes, PRB 61, 2000)
+      quality_factor_tc: -0.0033333333333333335  # [-0.1, 0.1] 1/K
     electrodes:
       # fraction of the rim circumference covered by electrodes (scales the electrostatic terms; 1 = full rim, as in the paper)
       coverage: 1.0  # (0, 1]
@@ -36,7 +40,7 @@ mrig_gyro:
       dc_voltage: 10.0  # [0, 200] V
       # amplitude dW of the 0/1 meander added to W (V = W + dW M(t))
       ac_voltage: 4.0  # [0, 200] V
-      # pump detuning sigma1: pump frequency Lambda = (2 + sigma1) omega; used when excitation.detuning_mode is 'fixed'
+      # pump detuning sigma1: pump frequency Lambda = (2 + sigma1) omega (omega at environment.reference_temperature); used when excitation.detuning_mode is 'fixed'
       detuning: -6.5e-04  # [-0.1, 0.1]
       # 'tongue_center': the pump tracks twice the electrostatically softened natural frequency (drive PLL); 'fixed': use excitation.detuning
       detuning_mode: 'tongue_center'  # one of 'tongue_center', 'fixed'
@@ -68,8 +72,10 @@ mrig_gyro:
     # seed of every random source (noise)
     seed: 0  # [0, 2147483647]
     environment:
-      # temperature of the resonator (sets the thermomechanical noise)
+      # temperature of the resonator (thermomechanical noise; E and Q through their temperature coefficients)
       temperature: 300.0  # [0, 2000] K
+      # temperature at which material.youngs_modulus and resonator.quality_factor hold
+      reference_temperature: 300.0  # (0, 2000] K
     readout:
       # DC bias of the two pick-off electrodes (at the C and the S antinode)
       bias_voltage: 10.0  # (0, 200] V

@@ -112,9 +112,10 @@ def test_static_arw_matches_the_derived_value():
 
 def test_arw_scales_as_sqrt_temperature():
     """T = 75 K vs 300 K: ratio 1/2 +- 15 % (different seeds: a statistical comparison).
-    The temperature coefficients are 0 (they are not modelled yet), so only the noise moves."""
-    hot, pred_hot = _static_arw({"seed": 21, "environment.temperature": 300.0})
-    cold, pred_cold = _static_arw({"seed": 22, "environment.temperature": 75.0})
+    Both temperature coefficients set to 0, so only the noise moves."""
+    no_tc = {"material.youngs_modulus_tc": 0.0, "resonator.quality_factor_tc": 0.0}
+    hot, pred_hot = _static_arw({**no_tc, "seed": 21, "environment.temperature": 300.0})
+    cold, pred_cold = _static_arw({**no_tc, "seed": 22, "environment.temperature": 75.0})
     assert pred_cold / pred_hot == pytest.approx(0.5, rel=1e-9)
     assert cold / hot == pytest.approx(0.5, rel=0.15)
 

@@ -98,8 +98,8 @@ SPECS: tuple[ParameterSpec, ...] = (
        "amplitude dW of the 0/1 meander added to W (V = W + dW M(t))", 0.0, 200.0,
        group="tuning"),
     _f("excitation.detuning", -6.5e-4, "1",
-       "pump detuning sigma1: pump frequency Lambda = (2 + sigma1) omega; used when "
-       "excitation.detuning_mode is 'fixed'", -0.1, 0.1, group="tuning"),
+       "pump detuning sigma1: pump frequency Lambda = (2 + sigma1) omega (omega at "
+       "environment.reference_temperature); used when excitation.detuning_mode is 'fixed'", -0.1, 0.1, group="tuning"),
     ParameterSpec("excitation.detuning_mode", "str", "tongue_center", "",
                   "'tongue_center': the pump tracks twice the electrostatically softened "
                   "natural frequency (drive PLL); 'fixed': use excitation.detuning",
@@ -143,8 +143,18 @@ SPECS: tuple[ParameterSpec, ...] = (
                   group="run"),
     # --- environment ------------------------------------------------------------------------
     _f("environment.temperature", 300.0, "K",
-       "temperature of the resonator (sets the thermomechanical noise)", 0.0, 2000.0,
-       group="tuning"),
+       "temperature of the resonator (thermomechanical noise; E and Q through their "
+       "temperature coefficients)", 0.0, 2000.0),
+    _f("environment.reference_temperature", 300.0, "K",
+       "temperature at which material.youngs_modulus and resonator.quality_factor hold",
+       0.0, 2000.0, lo_ex=True),
+    _f("material.youngs_modulus_tc", -60e-6, "1/K",
+       "temperature coefficient of E: E(T) = E0 (1 + tc (T - T_ref)); -60 ppm/K for silicon "
+       "(Hopcroft, Nix, Kenny, J. MEMS 19(2), 2010)", -0.01, 0.01),
+    _f("resonator.quality_factor_tc", -1.0 / 300.0, "1/K",
+       "temperature coefficient of Q: Q(T) = Q0 (1 + tc (T - T_ref)); -1/300 K: the "
+       "thermoelastic limit Q^-1 ~ E alpha^2 T / C at 300 K (Lifshitz, Roukes, PRB 61, 2000)",
+       -0.1, 0.1, group="tuning"),
     # --- readout chain (docs/model.md section 12) ------------------------------------------
     _f("readout.bias_voltage", 10.0, "V",
        "DC bias of the two pick-off electrodes (at the C and the S antinode)", 0.0, 200.0,

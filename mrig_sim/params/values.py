@@ -80,10 +80,28 @@ def check_geometry(outer_radius: float, inner_radius: float, gap: float) -> None
             f"allowed (0, {0.1 * a:g}) m")
 
 
+def check_temperature(values: Mapping[str, object]) -> None:
+    """E(T) and Q(T) = X0 (1 + tc (T - T_ref)) must stay positive."""
+    dt = float(values["environment.temperature"]) - float(
+        values["environment.reference_temperature"])
+    for tc_name, what in (("material.youngs_modulus_tc", "Young's modulus"),
+                          ("resonator.quality_factor_tc", "quality factor")):
+        scale = 1.0 + float(values[tc_name]) * dt
+        if not scale > 0.0:
+            raise ParameterError(
+                f"environment.temperature: {values['environment.temperature']!r} K makes the "
+                f"{what} non-positive with {tc_name} = {values[tc_name]!r} 1/K (factor "
+                f"{scale:.3g}); keep 1 + tc (T - T_ref) > 0")
+
+
 def _check_consistency(values: Mapping[str, object]) -> None:
     names = ("geometry.outer_radius", "geometry.inner_radius", "geometry.gap")
     if all(n in values for n in names):
         check_geometry(*(float(values[n]) for n in names))
+    temps = ("environment.temperature", "environment.reference_temperature",
+             "material.youngs_modulus_tc", "resonator.quality_factor_tc")
+    if all(n in values for n in temps):
+        check_temperature(values)
 
 
 class ParameterSet(Mapping[str, object]):

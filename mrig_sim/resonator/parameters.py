@@ -83,6 +83,14 @@ class Defects:
         _validate(self, "defects")
 
 
+def temperature_scales(params: Mapping[str, object]) -> tuple[float, float]:
+    """(E(T)/E0, Q(T)/Q0) = 1 + tc (T - T_ref) for the temperature parameters."""
+    dt = float(params["environment.temperature"]) - float(
+        params["environment.reference_temperature"])
+    return (1.0 + float(params["material.youngs_modulus_tc"]) * dt,
+            1.0 + float(params["resonator.quality_factor_tc"]) * dt)
+
+
 @dataclass(frozen=True)
 class ResonatorConfig:
     """Everything the resonator stage needs, grouped by cost of a change.
@@ -116,11 +124,24 @@ class ResonatorConfig:
         def group(prefix: str, klass: type) -> object:
             return klass(**{f.name: p[f"{prefix}.{f.name}"] for f in fields(klass)})
 
-        return cls(geometry=group("geometry", Geometry), material=group("material", Material),
+        e_scale, q_scale = temperature_scales(p)       # E(T), Q(T) (docs/model.md 14)
+        material = group("material", Material)
+        if e_scale != 1.0:
+            material = Material(youngs_modulus=material.youngs_modulus * e_scale,
+                                poisson_ratio=material.poisson_ratio, density=material.density)
+        excitation = group("excitation", Excitation)
+        if e_scale != 1.0 and excitation.detuning_mode == "fixed":
+            # a fixed pump keeps its physical frequency (2 + sigma1) omega(T_ref) while the
+            # natural frequency moves as sqrt(E): the trim goes stale
+            excitation = Excitation(
+                dc_voltage=excitation.dc_voltage, ac_voltage=excitation.ac_voltage,
+                detuning=(2.0 + excitation.detuning) / e_scale ** 0.5 - 2.0,
+                detuning_mode="fixed")
+        return cls(geometry=group("geometry", Geometry), material=material,
                    mode_number=p["resonator.mode_number"],
-                   quality_factor=p["resonator.quality_factor"],
+                   quality_factor=p["resonator.quality_factor"] * q_scale,
                    electrode_coverage=p["electrodes.coverage"],
-                   excitation=group("excitation", Excitation), defects=group("defects", Defects))
+                   excitation=excitation, defects=group("defects", Defects))
 
     def structure_key(self) -> tuple:
         """What the eigenproblem depends on (a change of it re-solves the modes)."""
