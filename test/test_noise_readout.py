@@ -131,3 +131,18 @@ def test_allan_command_fits_the_predicted_arw(tmp_path, capsys):
     assert np.allclose(adev[short] / pred[short], 1.0, atol=0.15)
     assert png.stat().st_size > 10_000
     assert main(["allan", str(tmp_path / "nope.csv")]) == 2
+
+
+def test_rate_variance_is_the_predicted_white_noise():
+    """Readout off, at rest: the reported rate variance is ARW^2 / dt with the open-loop
+    thermomechanical ARW predicted from the parameters (phase reduction), to 1 %."""
+    from mrig_sim.dynamics.noise import predicted_thermal_arw
+
+    core = GyroCore(ParameterSet({"publish_rate": 200.0, "noise.readout": False}))
+    for _ in range(400):
+        core.advance(5e-3, 2.0)
+        s = core.sample()
+    m = core.model
+    arw = predicted_thermal_arw(m.flow, m.config.geometry.gap, 300.0,
+                                m.coefficients.modal_mass)["open_loop"]
+    assert s.valid and s.rate_variance == pytest.approx(arw ** 2 / 5e-3, rel=0.01)

@@ -106,6 +106,29 @@ def angle_diffusion(flow: SlowFlow, steady: np.ndarray, diffusion: np.ndarray) -
     return float(bw @ bw)
 
 
+def angle_diffusion_factor(flow: SlowFlow, state, diffusion: np.ndarray) -> float:
+    """D_theta r^2 / (B B^T)_bb at ``state``: 1 for a pure in-phase projection (whole-angle
+    control), 4.07 on the pumped Table 1 limit cycle (quadrature coupling).  From the
+    Jacobian at ``state`` taken as a member of the neutral family; 1.0 when the Jacobian has
+    no clearly neutral direction there (free decay, start-up)."""
+    x = np.asarray(state, dtype=float)
+    r2 = float(x @ x)
+    cov = diffusion @ diffusion.T
+    if r2 <= 0.0 or cov[2, 2] <= 0.0:
+        return 1.0
+    vals, left = np.linalg.eig(flow.jacobian(x, 0.0).T)
+    order = np.argsort(np.abs(vals))
+    if not abs(vals[order[0]]) < 1e-3 * abs(vals[order[1]]):
+        return 1.0
+    w = left[:, order[0]].real
+    norm = float(w @ pattern_rotation_direction(x))
+    if norm == 0.0:
+        return 1.0
+    w = w / norm
+    factor = float(w @ cov @ w) * r2 / float(cov[2, 2])
+    return factor if math.isfinite(factor) and factor >= 1.0 else 1.0
+
+
 def free_angle_diffusion(diffusion: np.ndarray, amplitude: float) -> float:
     """D_theta [rad^2/s] when only the in-phase orthogonal component moves the angle.
 

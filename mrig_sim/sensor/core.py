@@ -41,7 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mrig_sim.dynamics.model import GyroModel
-from mrig_sim.dynamics.noise import slow_flow_diffusion
+from mrig_sim.dynamics.noise import angle_diffusion_factor, slow_flow_diffusion
 from mrig_sim.dynamics.stepper import SlowFlowStepper
 from mrig_sim.params import ParameterSet
 from mrig_sim.params.schema import SPECS_BY_NAME
@@ -53,6 +53,8 @@ from .readout import DECAYED_AMPLITUDE, GyroReadout, Health, Reading, assess_hea
 STRUCTURE_NAMES = frozenset(n for n, s in SPECS_BY_NAME.items() if s.group == "structure")
 #: floor of the reported rate variance [(rad/s)^2]
 VARIANCE_FLOOR = 1e-12
+#: period [s] of the refresh of the open-loop thermal-noise factor (a 4x4 eigenproblem)
+FACTOR_PERIOD = 0.5
 #: cap of the reported variances (finite in the message for any amplitude)
 MAX_VARIANCE = 1e12
 #: the physical noise sources off: the deterministic model (regression references, exact tests)
@@ -131,7 +133,9 @@ class GyroCore:
             self._channel_noise = ChannelNoise(self._pickoff, self._readout_rng)
         eta2 = coeffs.eta ** 2
         bb = self._diffusion @ self._diffusion.T
-        self._thermal_coef = float(bb[2, 2]) / eta2        # D_theta r^2 / eta^2 [1/s]
+        self._thermal_coef = float(bb[2, 2]) / eta2        # closed form: sigma^2 / eta^2
+        self._thermal_factor = 1.0                         # open-loop factor (refreshed)
+        self._factor_time: float | None = None
         self._angle_coef = self._pickoff.channel_variance / eta2
         self._floor = self._pickoff.amplitude_floor(DECAYED_AMPLITUDE)
         self._clip2 = (self._pickoff.full_scale / self._pickoff.gain) ** 2
@@ -249,6 +253,11 @@ class GyroCore:
             validity = "start-up"
         else:
             validity = "ok"
+        if validity == "ok" and self._thermal_coef > 0.0 and (
+                self._factor_time is None or self.time - self._factor_time >= FACTOR_PERIOD):
+            self._thermal_factor = angle_diffusion_factor(self._model.flow, xhat,
+                                                          self._diffusion)
+            self._factor_time = self.time
         rate_var, angle_var = self._white_variances(max(reading.major, floor), dt)
         if validity == "decayed" or (self._was_decayed and validity != "contact"):
             # never a rate from a pattern below the floor: output the readout's noise and
@@ -291,7 +300,7 @@ class GyroCore:
         output over an output interval [(rad/s)^2] and of the angle estimate [rad^2]."""
         arw = float(self._params["noise.angle_random_walk"])
         inv_r2 = 1.0 / (amplitude * amplitude)
-        thermal = self._thermal_coef * inv_r2          # = free_angle_diffusion / eta^2
+        thermal = self._thermal_coef * self._thermal_factor * inv_r2     # D_theta / eta^2
         dt_out = dt if dt > 0.0 else 1.0 / float(self._params["publish_rate"])
         angle_white = self._angle_coef * inv_r2        # = PickoffChain.angle_variance
         if self._rho_key != dt_out:
