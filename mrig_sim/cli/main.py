@@ -17,7 +17,13 @@ from mrig_sim.params import ParameterError
 from mrig_sim.resonator.errors import ResonatorError
 from mrig_sim.sensor.errors import SensorError
 
-from . import allan_command, analysis_commands, commands, figures_command
+from . import (
+    allan_command,
+    analysis_commands,
+    characterize_command,
+    commands,
+    figures_command,
+)
 
 EXPECTED_ERRORS = (ParameterError, ResonatorError, DynamicsError, SensorError, OSError,
                    ValueError)
@@ -94,7 +100,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --out: change a parameter at simulated time T [s] while running "
                         "(recorded as a ParameterEvent, as on the node); repeatable")
     p.set_defaults(func=commands.cmd_simulate)
-    for module in (figures_command, analysis_commands, allan_command):
+    for module in (figures_command, analysis_commands, allan_command, characterize_command):
         module.register(sub, _add_parameter_options)
     return parser
 
