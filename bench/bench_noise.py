@@ -2,8 +2,8 @@
 
 Prints, measured in one run (interleaved rounds, best of each, so that machine load affects
 every variant alike): microseconds per 1 ms step with every noise source off, with the
-thermomechanical SDE only, with the readout chain only, and with both (the default), and the
-ratio to the noise-off cost.  Issue 10 asks for < 30 % added.
+thermomechanical SDE only, with the readout chain only, with both (the default) and with the
+DC-bias voltage noise on top (off by default), and the ratio to the noise-off cost.  Issue 10 asks for < 30 % added.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ VARIANTS = {
     "thermomechanical only": {"noise.readout": False},
     "readout chain only": {"noise.thermomechanical": False},
     "both (default)": {},
+    "default + voltage noise": {"excitation.voltage_noise_density": 1e-7},
 }
 STEPS = 3000
 ROUNDS = 5

@@ -44,6 +44,8 @@ mrig_gyro:
       detuning: -6.5e-04  # [-0.1, 0.1]
       # 'tongue_center': the pump tracks twice the electrostatically softened natural frequency (drive PLL); 'fixed': use excitation.detuning
       detuning_mode: 'tongue_center'  # one of 'tongue_center', 'fixed'
+      # white noise of the DC bias W below the slow flow's band (one-sided; becomes frequency and pump noise; 0: off; ~1e-7 for a low-noise reference)
+      voltage_noise_density: 0.0  # [0, 1] V/Hz^0.5
     defects:
       # relative amplitude d_rho of the 2n-th density harmonic
       density_amplitude: 0.0  # [0, 0.5]

@@ -219,3 +219,34 @@ def integrate_fast_with_noise(system: ModalSystem, y: np.ndarray, tau0: float, t
         k3 = f(t + h, yy + h * k2, acc)
         yy = yy + (h / 6.0) * (k0 + 2.0 * (k1 + k2) + k3)
     return yy
+
+
+def voltage_sensitivity(model, eps: float = 1e-3) -> SlowFlow:
+    """dF/dW of the slow flow at a fixed pump frequency, as a SlowFlow (coriolis 0) [1/(s V)].
+
+    The slow flow depends on W only through the V^2 harmonics P0, P1 (quadratic in W), so the
+    central difference of two re-averaged flows at W +- eps is exact up to round-off
+    (forward difference when W < eps).  The pump detuning is held (the drive PLL does not
+    follow fast voltage noise).
+    """
+    from dataclasses import replace  # noqa: PLC0415
+
+    from mrig_sim.resonator.parameters import Excitation  # noqa: PLC0415
+    from mrig_sim.resonator.reduction import modal_coefficients  # noqa: PLC0415
+
+    cfg, coeffs = model.config, model.coefficients
+    w = cfg.excitation.dc_voltage
+
+    def flow_at(volts: float) -> SlowFlow:
+        exc = Excitation(dc_voltage=volts, ac_voltage=cfg.excitation.ac_voltage,
+                         detuning=coeffs.detuning, detuning_mode="fixed")
+        c = modal_coefficients(model.basis, cfg.quality_factor, exc, cfg.defects,
+                               cfg.electrode_coverage)
+        return SlowFlow.from_system(ModalSystem.from_coefficients(c))
+
+    lo, hi = (w - eps, w + eps) if w >= eps else (w, w + eps)
+    f_lo, f_hi = flow_at(lo), flow_at(hi)
+    span = hi - lo
+    return replace(f_hi, linear=(f_hi.linear - f_lo.linear) / span,
+                   coriolis=np.zeros_like(f_hi.coriolis),
+                   cubic=(f_hi.cubic - f_lo.cubic) / span)

@@ -87,6 +87,7 @@ class SlowFlowStepper:
         self._x = self._checked_state(state)
         self._diffusion: np.ndarray | None = None      # SDE noise (set_diffusion)
         self._noise_rng: np.random.Generator | None = None
+        self._mult = None                               # multiplicative noise (set_multiplicative)
 
     @staticmethod
     def _checked_state(state: np.ndarray) -> tuple[float, float, float, float]:
@@ -126,6 +127,18 @@ class SlowFlowStepper:
         self._diffusion = np.array(diffusion, dtype=float).reshape(4, 4)
         self._noise_rng = rng
         self._scaled_key = None
+
+    def set_multiplicative(self, sensitivity: SlowFlow | None, sigma: float = 0.0,
+                           rng: np.random.Generator | None = None) -> None:
+        """Stratonovich noise ``g(x) o sigma dW`` with ``g`` the vector field ``sensitivity``
+        (e.g. dF/dW of the DC voltage) and sigma [unit of the parameter s^0.5]; integrated by
+        Heun's predictor-corrector after each RK4 sub-step.  None or sigma = 0: none."""
+        if sensitivity is None or sigma <= 0.0:
+            self._mult = None
+            return
+        if rng is None:
+            raise ValueError("multiplicative noise needs a random generator (seeded)")
+        self._mult = (compile_rhs(sensitivity), float(sigma), rng)
 
     def _noise_increments(self, count: int, h: float) -> list[list[float]] | None:
         """B sqrt(h) z for ``count`` sub-steps of length h [s] (None without noise)."""
@@ -182,6 +195,10 @@ class SlowFlowStepper:
         slope = (r_end - rate) / dt
         f = self._rhs
         noise = self._noise_increments(count, h)
+        mult = self._mult
+        if mult is not None:                    # Stratonovich (Heun) increments
+            g = mult[0]
+            dws = (mult[1] * math.sqrt(h) * mult[2].standard_normal(count)).tolist()
         x0, x1, x2, x3 = self._x
         for i in range(count):
             r0 = rate + slope * (i * h)
@@ -200,6 +217,13 @@ class SlowFlowStepper:
             if noise is not None:               # additive SDE increment (dynamics/noise.py)
                 w = noise[i]
                 y0, y1, y2, y3 = y0 + w[0], y1 + w[1], y2 + w[2], y3 + w[3]
+            if mult is not None:                # multiplicative noise (dynamics/noise.py)
+                dw = dws[i]
+                a0, a1, a2, a3 = g(y0, y1, y2, y3, 0.0)
+                b0, b1, b2, b3 = g(y0 + a0 * dw, y1 + a1 * dw, y2 + a2 * dw, y3 + a3 * dw, 0.0)
+                hd = 0.5 * dw
+                y0, y1 = y0 + hd * (a0 + b0), y1 + hd * (a1 + b1)
+                y2, y3 = y2 + hd * (a2 + b2), y3 + hd * (a3 + b3)
             if not (y0 * y0 + y1 * y1 < 1.0 and y2 * y2 + y3 * y3 < 1.0):   # also NaN
                 if all(math.isfinite(v) for v in (y0, y1, y2, y3)):
                     x0, x1, x2, x3 = y0, y1, y2, y3     # the first state at the gap

@@ -104,6 +104,10 @@ SPECS: tuple[ParameterSpec, ...] = (
                   "'tongue_center': the pump tracks twice the electrostatically softened "
                   "natural frequency (drive PLL); 'fixed': use excitation.detuning",
                   choices=("tongue_center", "fixed"), group="tuning"),
+    _f("excitation.voltage_noise_density", 0.0, "V/Hz^0.5",
+       "white noise of the DC bias W below the slow flow's band (one-sided; becomes "
+       "frequency and pump noise; 0: off; ~1e-7 for a low-noise reference)", 0.0, 1.0,
+       group="tuning"),
     # --- defects (eqs. 2.5-2.6) ------------------------------------------------------------
     _f("defects.density_amplitude", 0.0, "1",
        "relative amplitude d_rho of the 2n-th density harmonic", 0.0, 0.5, group="tuning"),

@@ -18,6 +18,9 @@ Noise, every source from its own ``numpy`` generator seeded from ``seed``:
   :mod:`mrig_sim.sensor.pickoff`), generator ``default_rng([seed, 2])``;
 * the datasheet white rate noise ``noise.angle_random_walk`` [rad/s^0.5] added to the angle
   estimate as a random walk, generator ``default_rng(seed)`` (as before);
+* DC-bias voltage noise (``excitation.voltage_noise_density``): a white W(t) below the slow
+  flow's band, Stratonovich multiplicative noise ``dF/dW o dW`` in the slow flow
+  (:func:`~mrig_sim.dynamics.noise.voltage_sensitivity`), generator ``default_rng([seed, 4])``;
 * the datasheet bias instability and rate random walk (``noise.bias_instability``,
   ``noise.rate_random_walk``, :mod:`mrig_sim.sensor.datasheet_noise`), integrated into the
   angle estimate, generator ``default_rng([seed, 3])``; not white, so not in the covariances.
@@ -41,7 +44,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from mrig_sim.dynamics.model import GyroModel
-from mrig_sim.dynamics.noise import angle_diffusion_factor, slow_flow_diffusion
+from mrig_sim.dynamics.noise import (
+    angle_diffusion_factor,
+    slow_flow_diffusion,
+    voltage_sensitivity,
+)
 from mrig_sim.dynamics.stepper import SlowFlowStepper
 from mrig_sim.params import ParameterSet
 from mrig_sim.params.schema import SPECS_BY_NAME
@@ -60,7 +67,7 @@ MAX_VARIANCE = 1e12
 #: the physical noise sources off: the deterministic model (regression references, exact tests)
 PHYSICS_NOISE_OFF = {"noise.thermomechanical": False, "noise.readout": False}
 #: seed-stream index of each random source (``default_rng([seed, index])``)
-THERMAL_STREAM, READOUT_STREAM, BIAS_STREAM = 1, 2, 3
+THERMAL_STREAM, READOUT_STREAM, BIAS_STREAM, VOLTAGE_STREAM = 1, 2, 3, 4
 
 
 def thermal_diffusion(model: GyroModel, params: ParameterSet) -> np.ndarray:
@@ -113,6 +120,7 @@ class GyroCore:
         self._rng = np.random.default_rng(seed)
         self._thermal_rng = np.random.default_rng([seed, THERMAL_STREAM])
         self._readout_rng = np.random.default_rng([seed, READOUT_STREAM])
+        self._voltage_rng = np.random.default_rng([seed, VOLTAGE_STREAM])
         self._bias = BiasNoise(float(self._params["noise.bias_instability"]),
                                float(self._params["noise.rate_random_walk"]),
                                np.random.default_rng([seed, BIAS_STREAM]))
@@ -123,6 +131,11 @@ class GyroCore:
                              float(self._params["noise.rate_random_walk"]))
         self._diffusion = thermal_diffusion(self._model, self._params)
         self._stepper.set_diffusion(self._diffusion, self._thermal_rng)
+        v_n = float(self._params["excitation.voltage_noise_density"])
+        # white one-sided density v_n: <dW(t) dW(t')> = (v_n^2 / 2) delta(t - t')
+        self._stepper.set_multiplicative(
+            voltage_sensitivity(self._model) if v_n > 0.0 else None, v_n / math.sqrt(2.0),
+            self._voltage_rng)
         coeffs = self._model.coefficients
         self._pickoff = PickoffChain.from_parameters(self._params, coeffs.omega,
                                                      self._model.system.nu,
