@@ -27,11 +27,15 @@ mrig_gyro:
       poisson_ratio: 0.266  # [-] (-1, 0.5)
       # mean density rho0
       density: 2329.0  # [kg/m^3] (0, 100000]
+      # temperature coefficient of E: E(T) = E0 (1 + tc (T - T_ref)); -60 ppm/K for silicon (Hopcroft, Nix, Kenny, J. MEMS 19(2), 2010)
+      youngs_modulus_tc: -6.0e-05  # [1/K] [-0.01, 0.01]
     resonator:
       # quality factor Q of the working modes
       quality_factor: 68230.0  # [-] (0, 1e+12]
       # circumferential wave number n of the working mode pair (cos n phi, sin n phi)
       mode_number: 3  # [-] [2, 20]
+      # temperature coefficient of Q: Q(T) = Q0 (1 + tc (T - T_ref)); -1/300 K: the thermoelastic limit Q^-1 ~ E alpha^2 T / C at 300 K (Lifshitz, Roukes, PRB 61, 2000)
+      quality_factor_tc: -0.0033333333333333335  # [1/K] [-0.1, 0.1]
     electrodes:
       # fraction of the rim circumference covered by electrodes (scales the electrostatic terms; 1 = full rim, as in the paper)
       coverage: 1.0  # [-] (0, 1]
@@ -40,10 +44,12 @@ mrig_gyro:
       dc_voltage: 10.0  # [V] [0, 200]
       # amplitude dW of the 0/1 meander added to W (V = W + dW M(t))
       ac_voltage: 4.0  # [V] [0, 200]
-      # pump detuning sigma1: pump frequency Lambda = (2 + sigma1) omega; used when excitation.detuning_mode is 'fixed'
+      # pump detuning sigma1: pump frequency Lambda = (2 + sigma1) omega (omega at environment.reference_temperature); used when excitation.detuning_mode is 'fixed'
       detuning: -6.5e-04  # [-] [-0.1, 0.1]
       # 'tongue_center': the pump tracks twice the electrostatically softened natural frequency (drive PLL); 'fixed': use excitation.detuning
       detuning_mode: 'tongue_center'  # one of 'tongue_center', 'fixed'
+      # white noise of the DC bias W below the slow flow's band (one-sided; becomes frequency and pump noise; 0: off; ~1e-7 for a low-noise reference)
+      voltage_noise_density: 0.0  # [V/Hz^0.5] [0, 1]
     defects:
       # relative amplitude d_rho of the 2n-th density harmonic
       density_amplitude: 0.0  # [-] [0, 0.5]
@@ -61,8 +67,36 @@ mrig_gyro:
     noise:
       # white rate noise added to the readout, as angle random walk (0: the deterministic physics only; 2.9e-6 rad/s^0.5 = 0.01 deg/h^0.5)
       angle_random_walk: 0.0  # [rad/s^0.5] [0, 1]
+      # datasheet bias instability B: 1/f rate noise whose Allan floor is 0.664 B (IEEE 952; 4.85e-6 rad/s = 1 deg/h)
+      bias_instability: 0.0  # [rad/s] [0, 1]
+      # datasheet rate random walk K: Allan deviation K sqrt(tau/3) (IEEE 952; 8.08e-8 rad/s^1.5 = 1 deg/h/h^0.5)
+      rate_random_walk: 0.0  # [rad/s^1.5] [0, 1]
+      # thermomechanical (fluctuation-dissipation) force noise on both modes, 4 k_B T m omega / Q per mode (docs/model.md section 11)
+      thermomechanical: true  # true or false
+      # pick-off amplifier current noise and ADC quantisation noise in the readout (docs/model.md section 12)
+      readout: true  # true or false
     # seed of every random source (noise)
     seed: 0  # [-] [0, 2147483647]
+    environment:
+      # temperature of the resonator (thermomechanical noise; E and Q through their temperature coefficients)
+      temperature: 300.0  # [K] [0, 2000]
+      # temperature at which material.youngs_modulus and resonator.quality_factor hold
+      reference_temperature: 300.0  # [K] (0, 2000]
+    readout:
+      # DC bias of the two pick-off electrodes (at the C and the S antinode)
+      bias_voltage: 10.0  # [V] (0, 200]
+      # input-referred current noise of the pick-off transimpedance amplifier at the resonance (default: e_n 2 pi f C_in = 7 nV/Hz^0.5 x 2 pi x 4.53 MHz x 10 pF, OPA656-class op-amp)
+      current_noise_density: 2.0e-12  # [A/Hz^0.5] [0, 1e-06]
+      # resolution of the pick-off ADC (bipolar, +-readout.adc_full_scale)
+      adc_bits: 16  # [-] [4, 32]
+      # ADC full scale as pick-off current amplitude (a larger signal clips: data not valid)
+      adc_full_scale: 5.0e-05  # [A] (0, 1]
+      # ADC sample rate (spreads the quantisation noise over half of it)
+      adc_sample_rate: 2.0e+07  # [Hz] [1000, 1e+10]
+      # -3 dB bandwidth of the first-order low-pass after the demodulator
+      bandwidth: 100.0  # [Hz] (0, 100000]
+      # full scale of the rate output; larger values are clipped
+      output_range: 100.0  # [rad/s] (0, 10000]
     integration:
       # largest internal RK4 step of the slow flow (a smaller one is used automatically when the linearised dynamics needs it)
       max_step: 2.5e-04  # [s] [1e-07, 0.01]
