@@ -192,3 +192,23 @@ def test_batch_readout_equals_the_node_core_readout():
         rates.append(s.reading.estimated_rate)
     assert np.allclose(angles, res.estimated_angle[1:], rtol=0, atol=1e-12)
     assert np.allclose(rates, res.estimated_rate[1:], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("ac_voltage", [8.0, 6.0])
+def test_contact_status_and_amplitude_do_not_depend_on_the_pattern_angle(ac_voltage):
+    # issue 8 item 7: the rim maximum is the major semi-axis r, whatever the orientation.
+    # dW = 8 V overshoots to the gap (contact at every angle); dW = 6 V stays inside.  The
+    # ideal disk is rotation invariant, so the runs differ only by RK4 round-off: the
+    # amplitude maximum agrees to 1e-9 (rounding of a rotated state, ~1e-15 per step).
+    angles = (0.0, 0.2618, float(np.random.default_rng(8).uniform(-math.pi, math.pi)))
+    runs = [simulate(ParameterSet({"excitation.ac_voltage": ac_voltage,
+                                   "initial.pattern_angle": ang}),
+                     parse_profile("constant:0"), 0.3, 1000.0) for ang in angles]
+    statuses = {r.status for r in runs}
+    assert len(statuses) == 1
+    assert statuses == ({"contact"} if ac_voltage == 8.0 else {"ok"})
+    amax = [r.summary["amplitude_max"] for r in runs]
+    assert max(amax) - min(amax) < 1e-9
+    if ac_voltage == 8.0:
+        assert min(amax) >= 1.0
+        assert len({len(r.time) for r in runs}) == 1         # contact at the same sample

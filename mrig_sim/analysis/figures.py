@@ -52,7 +52,11 @@ from scipy.optimize import brentq
 
 from mrig_sim.dynamics import analytic
 from mrig_sim.dynamics.model import GyroModel
-from mrig_sim.dynamics.orbital import PatternAngleUnwrapper, orbital_elements_array
+from mrig_sim.dynamics.orbital import (
+    PatternAngleUnwrapper,
+    orbital_elements_array,
+    rim_amplitude_array,
+)
 from mrig_sim.dynamics.stepper import SlowFlowStepper
 from mrig_sim.params import ParameterSet
 from mrig_sim.resonator.reduction import ModalCoefficients, meander_voltage_harmonics
@@ -385,7 +389,7 @@ def measure_precession(model: GyroModel, rate: float, state: np.ndarray | None =
               and abs(inst) < 1e-3 * max(abs(eta_rate), 1e-3))
     if locked:      # the mean over the window would only measure the approach to the lock angle
         mean_rate = inst
-    amp = np.maximum(np.hypot(xs[:, 0], xs[:, 1]), np.hypot(xs[:, 2], xs[:, 3]))
+    amp = rim_amplitude_array(xs)
     out.update(rate=float(mean_rate),
                ratio=float(mean_rate / eta_rate) if eta_rate != 0 else math.nan,
                eq47=float(analytic.free_precession_rate(coeffs, rate, 1.0, rq_mean)),

@@ -199,7 +199,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
               f"last constant-rate segment)")
         print(f"precession (analytic)  {s['analytic_precession_rate_rad_s']:+.9f} rad/s (4.7)")
         print(f"energy / quadrature    {s['energy']:.6e} / {s['quadrature']:+.3e}")
-        print(f"max |C|, |S|           {s['amplitude_max']:.4f} of the gap")
+        print(f"rim amplitude max      {s['amplitude_max']:.4f} of the gap")
     if result.status == "contact":
         print(f"mrig-sim: {result.message}", file=sys.stderr)
     return 0

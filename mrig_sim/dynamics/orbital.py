@@ -53,9 +53,29 @@ def orbital_elements_array(x: np.ndarray) -> dict[str, np.ndarray]:
 
 
 def contact_amplitudes(x: np.ndarray) -> tuple[float, float]:
-    """Largest |C| and |S| over the fast phase: sqrt(a^2 + m^2), sqrt(b^2 + n^2)."""
+    """Largest |C| and |S| over the fast phase: sqrt(a^2 + m^2), sqrt(b^2 + n^2).
+
+    These depend on the orientation of the pattern; the rim maximum is :func:`rim_amplitude`.
+    """
     a, m, b, n = (float(v) for v in x)
     return math.hypot(a, m), math.hypot(b, n)
+
+
+def rim_amplitude(x: np.ndarray) -> float:
+    """Largest rim displacement over the rim and the fast phase, in gaps: the major semi-axis r.
+
+    The rim displacement is ``C cos n phi + S sin n phi``; its maximum over phi is ``|q|`` and
+    the maximum of ``|q|`` over the fast phase is the major semi-axis ``r = |A| + |B|`` of the
+    orbit, whatever the orientation of the pattern.  ``r >= 1`` is contact.
+    """
+    a, m, b, n = (float(v) for v in x)
+    return 0.5 * (math.hypot(a + n, b - m) + math.hypot(a - n, b + m))
+
+
+def rim_amplitude_array(x: np.ndarray) -> np.ndarray:
+    """Vectorised :func:`rim_amplitude` of states x (..., 4)."""
+    a, m, b, n = np.moveaxis(np.asarray(x, dtype=float), -1, 0)
+    return 0.5 * (np.hypot(a + n, b - m) + np.hypot(a - n, b + m))
 
 
 def state_for_standing_wave(amplitude: float, physical_angle: float, mode_number: int,

@@ -11,8 +11,8 @@ coefficients inlined.
 Parameter changes: build a new :class:`~mrig_sim.dynamics.slow_flow.SlowFlow` (about a
 millisecond) and call :meth:`SlowFlowStepper.set_flow` between two steps.
 
-Status: ``ok``; ``contact`` once the rim reaches the electrodes (max |C| or |S| over the fast
-phase >= 1): the state is frozen at the first sub-step that reached the gap and further steps
+Status: ``ok``; ``contact`` once the rim reaches the electrodes (the major semi-axis r of the
+orbit, the rim maximum over the rim and the fast phase, >= 1; orientation-invariant): the state is frozen at the first sub-step that reached the gap and further steps
 do nothing until :meth:`reset`.
 """
 
@@ -23,7 +23,7 @@ import math
 import numpy as np
 
 from .errors import NonFiniteInputError
-from .orbital import contact_amplitudes
+from .orbital import rim_amplitude
 from .slow_flow import MONOMIALS, SlowFlow
 
 #: sub-step bound as a fraction of 1/rho (RK4 local error ~ (h rho)^5 / 120)
@@ -169,7 +169,8 @@ class SlowFlowStepper:
             y1 = x1 + s * (k0[1] + 2.0 * (k1[1] + k2[1]) + k3[1])
             y2 = x2 + s * (k0[2] + 2.0 * (k1[2] + k2[2]) + k3[2])
             y3 = x3 + s * (k0[3] + 2.0 * (k1[3] + k2[3]) + k3[3])
-            if not (y0 * y0 + y1 * y1 < 1.0 and y2 * y2 + y3 * y3 < 1.0):   # also NaN
+            # rim maximum r = |A| + |B| (major semi-axis) >= 1: contact (also NaN)
+            if not (math.hypot(y0 + y3, y2 - y1) + math.hypot(y0 - y3, y2 + y1) < 2.0):
                 if all(math.isfinite(v) for v in (y0, y1, y2, y3)):
                     x0, x1, x2, x3 = y0, y1, y2, y3     # the first state at the gap
                 self._x = (x0, x1, x2, x3)
@@ -199,5 +200,5 @@ class SlowFlowStepper:
                       + (complex(da - dn, db + dm) / big_b).imag)
 
     def contact_amplitude(self) -> float:
-        """max(|C|, |S|) over the fast phase at the current state (gap fraction)."""
-        return max(contact_amplitudes(np.array(self._x)))
+        """Rim maximum over the rim and the fast phase (major semi-axis r) [gap fraction]."""
+        return rim_amplitude(np.array(self._x))

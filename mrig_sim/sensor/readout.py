@@ -17,12 +17,13 @@ import numpy as np
 
 from mrig_sim.dynamics.orbital import (
     PatternAngleUnwrapper,
-    contact_amplitudes,
     orbital_elements,
     orbital_elements_array,
+    rim_amplitude,
+    rim_amplitude_array,
 )
 
-#: |C| or |S| above this fraction of the gap raises a warning
+#: rim maximum (major semi-axis r) above this fraction of the gap raises a warning
 NEAR_GAP_FRACTION = 0.8
 #: major semi-axis below this (fraction of the gap) is "low amplitude"
 LOW_AMPLITUDE = 0.01
@@ -42,7 +43,7 @@ class Reading:
     physical_angle: float      # theta / n: antinode angle on the disk (case frame) [rad]
     estimated_angle: float     # rotation estimate since reset [rad]
     estimated_rate: float      # rate output over the last interval [rad/s]
-    contact_amplitude: float   # max(|C|, |S|) over the fast phase
+    contact_amplitude: float   # rim maximum over rim and fast phase = r (orientation-free)
 
 
 class GyroReadout:
@@ -86,7 +87,7 @@ class GyroReadout:
         return Reading(major=el.major, quadrature=el.quadrature, energy=el.energy,
                        momentum=el.momentum, modal_angle=theta,
                        physical_angle=theta / self.mode_number, estimated_angle=angle,
-                       estimated_rate=rate, contact_amplitude=max(contact_amplitudes(state)))
+                       estimated_rate=rate, contact_amplitude=rim_amplitude(state))
 
 
 def readout_arrays(states: np.ndarray, times: np.ndarray, eta: float,
@@ -106,8 +107,7 @@ def readout_arrays(states: np.ndarray, times: np.ndarray, eta: float,
         rate[1:] = np.diff(estimated) / np.diff(times)
     out["estimated_angle"] = estimated
     out["estimated_rate"] = rate
-    out["contact_amplitude"] = np.maximum(np.hypot(states[:, 0], states[:, 1]),
-                                          np.hypot(states[:, 2], states[:, 3]))
+    out["contact_amplitude"] = rim_amplitude_array(states)
     return out
 
 
@@ -126,7 +126,7 @@ class Health:
 def assess_health(reading: Reading, stepper_status: str, rest_growth_rate: float) -> Health:
     """Health of the resonator from a reading, the integrator status and the pump margin."""
     if stepper_status == "contact" or not math.isfinite(reading.major):
-        return Health("ERROR", ("contact: the rim reached the electrodes (|C| or |S| >= 1); "
+        return Health("ERROR", ("contact: the rim reached the electrodes (rim amplitude r >= 1); "
                                 "call ~/reset after lowering the voltages",))
     msgs = []
     if reading.contact_amplitude > NEAR_GAP_FRACTION:

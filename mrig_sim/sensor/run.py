@@ -20,6 +20,7 @@ from scipy.integrate import solve_ivp
 
 from mrig_sim.dynamics.analytic import free_precession_rate, instantaneous_precession_rate
 from mrig_sim.dynamics.model import GyroModel
+from mrig_sim.dynamics.orbital import rim_amplitude
 from mrig_sim.dynamics.stepper import SlowFlowStepper
 
 from .profiles import RateProfile
@@ -127,7 +128,7 @@ def _result(gyro: GyroModel, profile: RateProfile, duration: float, t: np.ndarra
         status=status, message="")
     if status == "contact":
         res.message = (f"contact at t = {t[-1]:.6g} s: the rim reached the electrodes "
-                       f"(max |C|, |S| >= 1); lower excitation.ac_voltage / dc_voltage")
+                       f"(rim amplitude r >= 1); lower excitation.ac_voltage / dc_voltage")
     elif res.major[-1] < DECAYED_AMPLITUDE:
         res.status = "decayed"
         res.message = (f"the oscillation decayed (r = {res.major[-1]:.2e} < "
@@ -215,7 +216,7 @@ def _full_advancer(gyro: GyroModel, x0: np.ndarray) -> _Advancer:
             sol = solve_ivp(rhs, (tau0, tau1), holder["y"], method="DOP853", rtol=1e-10,
                             atol=1e-12)
             holder["y"], holder["tau"] = sol.y[:, -1], tau1
-            if max(abs(holder["y"][0]), abs(holder["y"][1])) >= 1.0:
+            if not rim_amplitude(self.state()) < 1.0:      # orientation-invariant, also NaN
                 return "contact"
             return "ok"
 
