@@ -49,6 +49,14 @@ mrig_gyro:
       stiffness_amplitude: 0.0  # [0, 0.5]
       # phase phi_E of the stiffness harmonic cos(2 n phi + phi_E)
       stiffness_angle: 0.0  # [-6.28319, 6.28319] rad
+      # damping mismatch delta: the two principal damping axes have 1/Q (1 +- delta/2)
+      damping_mismatch: 0.0  # [0, 1]
+      # physical angle on the disk of the more strongly damped axis (1/Q (1 + delta/2))
+      damping_angle: 0.0  # [-6.28319, 6.28319] rad
+      # relative amplitude g of the 2n-th gap harmonic d(phi) = d (1 + g cos(2 n phi + phi_g))
+      gap_amplitude: 0.0  # [0, 0.5]
+      # phase phi_g of the gap harmonic cos(2 n phi + phi_g)
+      gap_angle: 0.0  # [-6.28319, 6.28319] rad
     initial:
       # initial standing-wave amplitude (rim displacement / gap) at start and on reset
       amplitude: 0.05  # (0, 0.95]

@@ -116,8 +116,8 @@ def _averaged_linear(system: ModalSystem, grid=None) -> tuple[np.ndarray, np.nda
     eye = np.eye(2)
     lin_q = nu * nu * eye[None] - np.einsum(
         "ij,sjk->sik", minv, system.stiffness[None] - system.electrostatic
-        * volt2[:, None, None] * eye[None])
-    lin_dq = -nu * system.damping * minv
+        * volt2[:, None, None] * system.electrostatic_quadratic[None])
+    lin_dq = -nu * (minv @ system.damping_matrix)
     l0 = np.mean(np.einsum("spi,sij,sja->spa", proj, lin_q, phi)
                  + np.einsum("spi,ij,sja->spa", proj, lin_dq, dphi), axis=0)
     l1_dq = -nu * (minv @ (2.0 * system.eta * J))

@@ -4,8 +4,11 @@
 :class:`mrig_sim.resonator.reduction.ModalCoefficients` and holds everything the fast ODE and
 the slow flow need::
 
-    q'' = -M^-1 [ (1/Q) q' + (Omega/omega) Gamma q' + (K - e V^2(tau)) q + F3(q, tau) ]
-    F3(q, tau) = grad P4(q) - 1.5 e V^2(tau) |q|^2 q
+    q'' = -M^-1 [ D q' + (Omega/omega) Gamma q' + (K - e V^2(tau) E2) q + F3(q, tau) ]
+    F3(q, tau) = grad P4(q) - e V^2(tau) grad P_e(q)
+
+(``D`` the damping matrix, (1/Q) I without mismatch; ``E2`` and ``P_e`` the electrostatic
+forms, ``I`` and (3/8)|q|^4 for a uniform gap, so that ``grad P_e = 1.5 |q|^2 q``)
     V^2(tau)   = P0 + P1 sin(2 psi) + P2 cos(4 psi),    psi = nu tau,  nu = 1 + sigma1/2
 
 with ``tau = omega t`` and ``q = (C, S)`` the rim displacements over the gap.
@@ -39,14 +42,6 @@ def cubic_force_tensor(quartic: np.ndarray) -> np.ndarray:
     return t
 
 
-ISOTROPIC_CUBIC = np.zeros((2, 2, 2, 2))
-for _i in range(2):
-    for _j in range(2):
-        # |q|^2 q_i = q_j q_j q_i, symmetrised over (j, j, i)
-        for _perm in ((_j, _j, _i), (_j, _i, _j), (_i, _j, _j)):
-            ISOTROPIC_CUBIC[(_i,) + _perm] += 1.0 / 3.0
-
-
 @dataclass(frozen=True)
 class ModalSystem:
     """Numeric form of one configuration of the modal equations (see module docstring)."""
@@ -62,15 +57,21 @@ class ModalSystem:
     geometric_cubic: np.ndarray      # T for grad P4
     detuning: float
     coefficients: ModalCoefficients
+    damping_matrix: np.ndarray       # D (2x2)
+    electrostatic_quadratic: np.ndarray   # E2 (2x2)
+    electrostatic_cubic: np.ndarray  # T for grad P_e
 
     @classmethod
     def from_coefficients(cls, coeffs: ModalCoefficients) -> ModalSystem:
+        e2, pe = coeffs.electrostatic_forms
         return cls(omega=coeffs.omega, mode_number=coeffs.mode_number, eta=coeffs.eta,
                    mass_inverse=coeffs.mass_inverse, stiffness=np.array(coeffs.stiffness),
                    damping=coeffs.damping, electrostatic=coeffs.electrostatic,
                    voltage_squared=coeffs.voltage_squared,
                    geometric_cubic=cubic_force_tensor(coeffs.quartic),
-                   detuning=coeffs.detuning, coefficients=coeffs)
+                   detuning=coeffs.detuning, coefficients=coeffs,
+                   damping_matrix=coeffs.damping_matrix, electrostatic_quadratic=e2,
+                   electrostatic_cubic=cubic_force_tensor(pe))
 
     @property
     def nu(self) -> float:
@@ -84,7 +85,7 @@ class ModalSystem:
 
     def cubic_tensor_at(self, volt2: float) -> np.ndarray:
         """Tensor of F3 at a given V^2."""
-        return self.geometric_cubic - 1.5 * self.electrostatic * volt2 * ISOTROPIC_CUBIC
+        return self.geometric_cubic - self.electrostatic * volt2 * self.electrostatic_cubic
 
     def full_rhs(self, tau: float, y: np.ndarray, rate_hat: float) -> list[float]:
         """d/dtau of y = (C, S, C', S') for the dimensionless base rate Omega/omega.
@@ -96,23 +97,34 @@ class ModalSystem:
         psi = self.nu * tau
         volt2 = p0 + p1 * math.sin(2.0 * psi) + p2 * math.cos(4.0 * psi)
         g = self._geometric_monomials
-        el = -1.5 * self.electrostatic * volt2
+        ge = self._electrostatic_monomials
+        el = -self.electrostatic * volt2
         c3, c2s, cs2, s3 = c * c * c, c * c * s, c * s * s, s * s * s
-        f_c = g[0] * c3 + g[1] * c2s + g[2] * cs2 + g[3] * s3 + el * (c3 + cs2)
-        f_s = g[4] * c3 + g[5] * c2s + g[6] * cs2 + g[7] * s3 + el * (c2s + s3)
-        k = self.stiffness
-        soft = self.electrostatic * volt2
+        f_c = (g[0] + el * ge[0]) * c3 + (g[1] + el * ge[1]) * c2s \
+            + (g[2] + el * ge[2]) * cs2 + (g[3] + el * ge[3]) * s3
+        f_s = (g[4] + el * ge[4]) * c3 + (g[5] + el * ge[5]) * c2s \
+            + (g[6] + el * ge[6]) * cs2 + (g[7] + el * ge[7]) * s3
+        k = self.stiffness - self.electrostatic * volt2 * self.electrostatic_quadratic
+        d = self.damping_matrix
         gyro = 2.0 * self.eta * rate_hat
-        f_c += self.damping * dc + gyro * ds + (k[0, 0] - soft) * c + k[0, 1] * s
-        f_s += self.damping * ds - gyro * dc + k[1, 0] * c + (k[1, 1] - soft) * s
+        f_c += d[0, 0] * dc + d[0, 1] * ds + gyro * ds + k[0, 0] * c + k[0, 1] * s
+        f_s += d[1, 0] * dc + d[1, 1] * ds - gyro * dc + k[1, 0] * c + k[1, 1] * s
         mi = self.mass_inverse
         return [dc, ds, -(mi[0, 0] * f_c + mi[0, 1] * f_s), -(mi[1, 0] * f_c + mi[1, 1] * f_s)]
 
     @cached_property
     def _geometric_monomials(self) -> tuple[float, ...]:
         """grad P4 on (C^3, C^2 S, C S^2, S^3) for the C and the S component."""
-        t = self.geometric_cubic
-        out = []
-        for i in range(2):
-            out += [t[i, 0, 0, 0], 3.0 * t[i, 0, 0, 1], 3.0 * t[i, 0, 1, 1], t[i, 1, 1, 1]]
-        return tuple(float(v) for v in out)
+        return _monomials(self.geometric_cubic)
+
+    @cached_property
+    def _electrostatic_monomials(self) -> tuple[float, ...]:
+        """grad P_e on (C^3, C^2 S, C S^2, S^3) for the C and the S component."""
+        return _monomials(self.electrostatic_cubic)
+
+
+def _monomials(t: np.ndarray) -> tuple[float, ...]:
+    out = []
+    for i in range(2):
+        out += [t[i, 0, 0, 0], 3.0 * t[i, 0, 0, 1], 3.0 * t[i, 0, 1, 1], t[i, 1, 1, 1]]
+    return tuple(float(v) for v in out)

@@ -68,16 +68,23 @@ class Excitation:
 
 @dataclass(frozen=True)
 class Defects:
-    """2n-th circumferential harmonics of density and Young's modulus (eqs. 2.5-2.6).
+    """Defects of the disk and its electrodes (docs/model.md sections 3.1-3.4).
 
     rho = rho0 [1 + density_amplitude cos(2 n phi + density_angle)],
-    E = E0 [1 + stiffness_amplitude cos(2 n phi + stiffness_angle)]; angles in rad.
+    E = E0 [1 + stiffness_amplitude cos(2 n phi + stiffness_angle)] (eqs. 2.5-2.6),
+    d(phi) = d [1 + gap_amplitude cos(2 n phi + gap_angle)] (gap between rim and electrodes),
+    principal damping axes 1/Q (1 +- damping_mismatch/2), the more strongly damped one at the
+    physical angle ``damping_angle`` on the disk; angles in rad.
     """
 
     density_amplitude: float = 0.0
     density_angle: float = 0.0
     stiffness_amplitude: float = 0.0
     stiffness_angle: float = 0.0
+    damping_mismatch: float = 0.0
+    damping_angle: float = 0.0
+    gap_amplitude: float = 0.0
+    gap_angle: float = 0.0
 
     def __post_init__(self) -> None:
         _validate(self, "defects")

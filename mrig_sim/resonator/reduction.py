@@ -221,15 +221,74 @@ def meander_voltage_harmonics(dc_voltage: float, ac_voltage: float) -> tuple[flo
     return p0, p1, p2
 
 
+#: phi points per unit mode number for the gap-weighted electrostatic integrals
+GAP_PHI_POINTS_PER_N = 256
+
+
+def electrostatic_forms(mode_number: int, gap_amplitude: float = 0.0,
+                        gap_angle: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Quadratic (2x2) and quartic (5) forms of the quartic electrostatic co-energy per e V^2.
+
+    With the gap ``d(phi) = d D(phi)``, ``D = 1 + g cos(2 n phi + phi_g)`` and the rim
+    displacement ``d x``, ``x = C cos n phi + S sin n phi``, the co-energy per unit e V^2
+    (docs/model.md section 3.3) is ``Phi(q) = (1/2 pi) int dphi / (D - x)``, expanded to
+    fourth order in x: ``Phi = sum_k (1/2 pi) int x^k D^-(k+1) dphi``.  The odd powers vanish
+    (their harmonics are odd multiples of n), so ``Phi = q^T E2 q / 2 + P_e(q)``.  Returns
+    ``E2`` (identity for a uniform gap) and the coefficients of ``P_e`` on (C^4, C^3 S,
+    C^2 S^2, C S^3, S^4) ((3/8, 0, 3/4, 0, 3/8) for a uniform gap, i.e. grad P_e =
+    (3/2)|q|^2 q).  The phi integrals are trapezoidal sums on 256 n points: exact for the
+    trigonometric part, and D^-k's harmonics of order j (2n) decay as (g/(1+sqrt(1-g^2)))^j,
+    below 1e-9 at j = 64 for the largest g = 0.5.
+    """
+    n = int(mode_number)
+    count = GAP_PHI_POINTS_PER_N * n
+    phi = 2.0 * math.pi * np.arange(count) / count
+    gap = 1.0 + gap_amplitude * np.cos(2 * n * phi + gap_angle)
+    c, s = np.cos(n * phi), np.sin(n * phi)
+    w2, w4 = gap ** -3, gap ** -5
+    quad = 2.0 * np.array([[np.mean(c * c * w2), np.mean(c * s * w2)],
+                           [np.mean(c * s * w2), np.mean(s * s * w2)]])
+    quart = np.array([np.mean(c ** 4 * w4), 4.0 * np.mean(c ** 3 * s * w4),
+                      6.0 * np.mean(c * c * s * s * w4), 4.0 * np.mean(c * s ** 3 * w4),
+                      np.mean(s ** 4 * w4)])
+    return quad, quart
+
+
+def damping_matrix(quality_factor: float, mismatch: float = 0.0, axis_angle: float = 0.0,
+                   mode_number: int = 3) -> np.ndarray:
+    """Dimensionless modal damping matrix (2x2): (1/Q) [I + (delta/2) R(2 n phi_d)].
+
+    ``R(b) = [[cos b, sin b], [sin b, -cos b]]`` has the eigenvector (cos n phi_d,
+    sin n phi_d) -- the standing wave with its antinode at the physical angle ``phi_d`` --
+    with eigenvalue +1: that axis has damping 1/Q (1 + delta/2), the one at phi_d + pi/(2n)
+    1/Q (1 - delta/2).
+    """
+    b = 2.0 * mode_number * axis_angle
+    rot = np.array([[math.cos(b), math.sin(b)], [math.sin(b), -math.cos(b)]])
+    return (np.eye(2) + 0.5 * mismatch * rot) / quality_factor
+
+
+def isotropic_cubic(quartic: np.ndarray) -> float:
+    """Cubic force coefficient of the rotation average of a quartic form on (C^4 .. S^4):
+    C^4 and S^4 average to (3/8)(C^2+S^2)^2, C^2 S^2 to (1/8)(C^2+S^2)^2, so the average is
+    beta |q|^4 with 4 beta = (3/2)(c40 + c04) + (1/2) c22."""
+    q = quartic
+    return float(1.5 * (q[0] + q[4]) + 0.5 * q[2])
+
+
 @dataclass(frozen=True)
 class ModalCoefficients:
     """Every coefficient of the dimensionless modal equations for one configuration.
 
     Equations (tau = omega t, q = (C, S), J = [[0, 1], [-1, 0]])::
 
-        mass q'' + damping q' + (Omega/omega) 2 eta J q' + stiffness q
-            - electrostatic V^2(tau) [q + 1.5 |q|^2 q] + grad P4(q) = 0
+        mass q'' + D q' + (Omega/omega) 2 eta J q' + stiffness q
+            - electrostatic V^2(tau) [E2 q + grad P_e(q)] + grad P4(q) = 0
         V^2(tau) = P0 + P1 sin((2 + detuning) tau) + P2 cos(2 (2 + detuning) tau)
+
+    with ``D`` = :attr:`damping_matrix` (``damping`` I without mismatch) and ``E2``,
+    ``P_e`` the electrostatic forms of :func:`electrostatic_forms` (``q + 1.5 |q|^2 q`` for
+    a uniform gap).
 
     Attributes:
         omega: ideal natural angular frequency [rad/s] (time unit of tau).
@@ -241,6 +300,9 @@ class ModalCoefficients:
         voltage_squared: (P0, P1, P2) [V^2].
         quartic: (C^4, C^3 S, C^2 S^2, C S^3, S^4) coefficients of P4.
         detuning: sigma1 actually used (resolved from ``tongue_center``).
+        damping_mismatch, damping_angle: delta and the physical angle of the more strongly
+            damped axis (see :func:`damping_matrix`).
+        gap_amplitude, gap_angle: g and phi_g of the gap harmonic.
     """
 
     omega: float
@@ -254,28 +316,52 @@ class ModalCoefficients:
     voltage_squared: tuple[float, float, float]
     quartic: np.ndarray
     detuning: float
+    damping_mismatch: float = 0.0
+    damping_angle: float = 0.0
+    gap_amplitude: float = 0.0
+    gap_angle: float = 0.0
 
     @property
     def mass_inverse(self) -> np.ndarray:
         return np.linalg.inv(self.mass)
 
     @property
+    def damping_matrix(self) -> np.ndarray:
+        """D (2x2): damping with the mismatch, (1/Q)[I + (delta/2) R(2 n phi_d)]."""
+        return damping_matrix(1.0 / self.damping, self.damping_mismatch, self.damping_angle,
+                              self.mode_number)
+
+    @property
+    def electrostatic_forms(self) -> tuple[np.ndarray, np.ndarray]:
+        """(E2, P_e coefficients) of the electrostatic co-energy with the gap harmonic."""
+        return electrostatic_forms(self.mode_number, self.gap_amplitude, self.gap_angle)
+
+    @property
     def static_softening(self) -> float:
-        """e P0: reduction of the dimensionless linear stiffness by the mean voltage."""
-        return self.electrostatic * self.voltage_squared[0]
+        """e P0 tr(E2)/2: mean reduction of the dimensionless linear stiffness by the mean
+        voltage (e P0 for a uniform gap)."""
+        e2 = self.electrostatic_forms[0]
+        return self.electrostatic * self.voltage_squared[0] * 0.5 * float(np.trace(e2))
+
+    @property
+    def static_stiffness_matrix(self) -> np.ndarray:
+        """K - e P0 E2: linear stiffness with the static electrostatic part (2x2)."""
+        e2 = self.electrostatic_forms[0]
+        return self.stiffness - self.electrostatic * self.voltage_squared[0] * e2
 
     @property
     def cubic_geometric(self) -> float:
         """A8g: cubic force coefficient of the isotropic part of P4 (= 4 x C^4 coefficient
         for the ideal disk).  The isotropic part is the average of P4 over rotations of
         (C, S): C^4 and S^4 average to (3/8)(C^2+S^2)^2, C^2 S^2 to (1/8)(C^2+S^2)^2."""
-        q = self.quartic
-        return float(1.5 * (q[0] + q[4]) + 0.5 * q[2])
+        return isotropic_cubic(self.quartic)
 
     @property
     def cubic_electrostatic(self) -> float:
-        """A8e = -(3/2) e P0 (softening)."""
-        return -1.5 * self.static_softening
+        """A8e = -(3/2) e P0 (softening) for a uniform gap; the isotropic part of
+        -e P0 grad P_e with a gap harmonic."""
+        return -self.electrostatic * self.voltage_squared[0] * isotropic_cubic(
+            self.electrostatic_forms[1])
 
     @property
     def cubic_total(self) -> float:
@@ -284,7 +370,7 @@ class ModalCoefficients:
 
     def linear_frequencies(self, include_electrostatic: bool = False) -> tuple[float, float]:
         """The two linear mode frequencies on a fixed base, ascending [rad/s]."""
-        k = self.stiffness - (self.static_softening * np.eye(2) if include_electrostatic else 0.0)
+        k = self.static_stiffness_matrix if include_electrostatic else self.stiffness
         lam = np.sort(np.linalg.eigvals(np.linalg.solve(self.mass, k)).real)
         if lam[0] <= 0.0:
             raise ValueError("the electrostatic softening exceeds the mechanical stiffness "
@@ -317,6 +403,7 @@ class ModalCoefficients:
             "stiffness_defect_cs": float(self.stiffness[0, 1]),
             "stiffness_defect_ss": float(self.stiffness[1, 1] - 1.0),
             "damping": self.damping,
+            "damping_mismatch": self.damping_mismatch,
             "eta": self.eta,
             "gyroscopic_per_rad_s": 2.0 * self.eta / self.omega,
             "electrostatic_per_volt2": e,
@@ -334,9 +421,13 @@ class ModalCoefficients:
         }
 
 
-def tongue_center_detuning(mass: np.ndarray, stiffness: np.ndarray, softening: float) -> float:
-    """sigma1 that puts the pump at twice the mean electrostatically softened frequency."""
-    lam = np.linalg.eigvals(np.linalg.solve(mass, stiffness - softening * np.eye(2))).real
+def tongue_center_detuning(mass: np.ndarray, stiffness: np.ndarray,
+                           softening: float | np.ndarray) -> float:
+    """sigma1 that puts the pump at twice the mean electrostatically softened frequency.
+
+    ``softening`` is e P0 (uniform gap) or the matrix e P0 E2."""
+    soft = softening * np.eye(2) if np.ndim(softening) == 0 else np.asarray(softening)
+    lam = np.linalg.eigvals(np.linalg.solve(mass, stiffness - soft)).real
     mean = float(np.mean(lam))
     if mean <= 0.0:
         raise ValueError("the electrostatic softening exceeds the mechanical stiffness "
@@ -356,14 +447,17 @@ def modal_coefficients(basis: ReducedBasis, quality_factor: float, excitation: E
     volt2 = meander_voltage_harmonics(excitation.dc_voltage, excitation.ac_voltage)
     e = basis.electrostatic_per_volt2 * electrode_coverage
     if excitation.detuning_mode == "tongue_center":
-        detuning = tongue_center_detuning(mass, stiffness, e * volt2[0])
+        e2 = electrostatic_forms(basis.mode_number, defects.gap_amplitude, defects.gap_angle)[0]
+        detuning = tongue_center_detuning(mass, stiffness, e * volt2[0] * e2)
     else:
         detuning = excitation.detuning
     return ModalCoefficients(
         omega=basis.omega, mode_number=basis.mode_number, modal_mass=basis.modal_mass,
         mass=mass, stiffness=stiffness, damping=1.0 / quality_factor,
         eta=float(0.5 * gyro[0, 1]), electrostatic=e, voltage_squared=volt2, quartic=quartic,
-        detuning=detuning)
+        detuning=detuning, damping_mismatch=defects.damping_mismatch,
+        damping_angle=defects.damping_angle, gap_amplitude=defects.gap_amplitude,
+        gap_angle=defects.gap_angle)
 
 
 def coefficients_for(config: ResonatorConfig,
