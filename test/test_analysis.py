@@ -107,7 +107,8 @@ def test_large_quadrature_drifts_as_eq_4_7_with_the_right_sign(tmp_path, sign):
 def test_defect_drift_has_the_sign_of_the_lock_in_deficit(tmp_path, rate):
     """A density defect pulls the pattern towards its axis: above the lock-in rate the pattern
     lags (|measured| < |eta Omega|), so the rate output is too small and the drift has the
-    sign opposite to the rate; eq. (4.7) does not explain it (unexplained drift)."""
+    sign opposite to the rate; eq. (4.7) does not explain it, the Adler prediction does (to
+    second order in F / (transverse relaxation rate ~ 300 1/s): 2 % of the drift here)."""
     params = ParameterSet({"defects.density_amplitude": 1e-6})
     write_batch_bag(tmp_path / "bag", params, parse_profile(f"constant:{rate}"), 1.5, 200.0)
     rep = analyze(read_bag(tmp_path / "bag")).report
@@ -116,7 +117,12 @@ def test_defect_drift_has_the_sign_of_the_lock_in_deficit(tmp_path, rate):
     assert np.sign(s["drift_rad_s"]) == -np.sign(rate)
     assert 0.0 < -s["drift_rad_s"] / rate < 0.1                # deficit of a few percent
     assert 0.0 < s["scale_factor"] < 1.0
-    assert abs(s["unexplained_drift_rad_s"]) > 0.5 * abs(s["drift_rad_s"])
+    assert abs(s["unexplained_drift_rad_s"]) < 0.05 * abs(s["drift_rad_s"])
+    paper_unexplained = (s["measured_precession_rate_rad_s"]
+                         - s["paper_precession_rate_rad_s"]) / rep["summary"]["eta"]
+    assert abs(paper_unexplained) > 0.5 * abs(s["drift_rad_s"])
+    assert s["analytic_law"] == "adler" and s["lock_in_rate_rad_s"] == pytest.approx(16.6,
+                                                                                   rel=1e-2)
     assert np.sign(s["angle_error_rad"]) == -np.sign(rate)
     assert s["parameters"]["defects.density_amplitude"] == 1e-6
 

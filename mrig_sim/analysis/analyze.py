@@ -16,17 +16,29 @@ Per segment, over the **fit window** -- the segment without its first ``settle``
 parameter change: the amplitude settles in ~2Q/omega = 5 ms, defect-induced quadrature within
 tens of ms, while segments are normally seconds long):
 
-* ``measured_precession_rate_rad_s``: least-squares slope of the unwrapped modal pattern angle
-  theta (``resonator/pattern`` x) against the sample stamps;
-* ``analytic_precession_rate_rad_s``: eq. (4.7) ``eta Omega - (omega A8/4) r q`` averaged over
-  the window on the recorded r, q (``resonator/orbit``), with eta, omega and A8 of
-  :class:`~mrig_sim.dynamics.model.GyroModel` built from the epoch's parameters (custom_data
-  ``parameters`` + recorded changes); ``analytic_linear_rate_rad_s`` = eta Omega and
-  ``analytic_nonlinear_rate_rad_s`` = the r q term, separately;
+* ``measured_precession_rate_rad_s``: mean rate of the unwrapped modal pattern angle theta
+  (``resonator/pattern`` x) over the largest whole number of half-turns of theta ending at the
+  window's end (``half_turns``; one half-turn is one period of the defects' Adler drift, so the
+  mean has no window bias), or the least-squares slope when the window holds less than one
+  half-turn (locked, or slow);
+* ``analytic_precession_rate_rad_s``: the prediction from the epoch's parameters alone
+  (:class:`~mrig_sim.dynamics.model.GyroModel` built from custom_data ``parameters`` +
+  recorded changes): Adler's mean rate ``sign(eta Omega) sqrt((eta Omega)^2 - F^2)`` of the
+  phase reduction of all defects on the pumped limit cycle, 0 below the lock-in rate
+  ``lock_in_rate_rad_s`` = F/|eta| (docs/model.md section 7); for a varying rate the
+  time-weighted mean of it over the window (quasi-static).  Without a pumped limit cycle
+  (pump off or below threshold: free oscillations, ``analytic_law`` = ``eq4.7``) the free
+  law (4.7) on the recorded r, q takes its place -- r and q are then first integrals set by
+  the initial state, not by the parameters;
+  ``analytic_linear_rate_rad_s`` = eta Omega and ``analytic_nonlinear_rate_rad_s`` = their
+  difference (the defects' share);
+* ``paper_precession_rate_rad_s``: eq. (4.7) ``eta Omega - (omega A8/4) r q`` averaged over the
+  window on the recorded r, q (``resonator/orbit``): the free-oscillation law of the paper,
+  kept for the comparison (it does not hold under the pump);
 * ``drift_rad_s`` = measured / eta - Omega: the error of the rate output in input-rate terms
   (modal -> input: divide by eta), ``drift_deg_h`` the same in deg/h;
-  ``analytic_drift_rad_s`` = the (4.7) nonlinear term / eta and ``unexplained_drift_rad_s`` =
-  (measured - analytic) / eta (what (4.7) does not explain: defects, pump coupling);
+  ``analytic_drift_rad_s`` = (analytic - eta Omega) / eta and ``unexplained_drift_rad_s`` =
+  (measured - analytic) / eta (what the prediction does not explain);
 * ``scale_factor`` = (measured / eta) / Omega (1 for a perfect gyro; null at Omega = 0);
 * ``rate_output_mean_rad_s``: time-weighted mean of the Imu angular_velocity.z;
 * ``angle_error_rad``: Imu yaw (unwrapped) minus the true angle at the segment end (since the
@@ -281,22 +293,32 @@ def segment_stats(data: BagData, seg: Segment, win: np.ndarray, model, true_ang:
                   epoch_values: Mapping[str, object]) -> dict:
     """Everything reported for one segment (see the module docstring)."""
     from mrig_sim.dynamics.analytic import free_precession_rate  # noqa: PLC0415
+    from mrig_sim.dynamics.orbital import whole_turn_mean_rate  # noqa: PLC0415
 
     coeffs = model.coefficients
+    prediction = model.precession_prediction
     eta = float(coeffs.eta)
     t = data.t[win]
     rates = data.true_rate[win]
-    analytic_each = free_precession_rate(coeffs, rates, data.major[win], data.quadrature[win])
+    paper_each = free_precession_rate(coeffs, rates, data.major[win], data.quadrature[win])
+    half_turns = 0
     if seg.constant:
         omega_true = seg.rate
-        measured = slope(t, data.modal_angle[win])
-        analytic = float(np.mean(analytic_each))
+        measured, half_turns = whole_turn_mean_rate(t, data.modal_angle[win])
+        paper = float(np.mean(paper_each))
+        analytic = prediction.mean_rate(omega_true)
+        if not math.isfinite(analytic):        # no pumped limit cycle: free oscillations
+            analytic = paper
     else:                   # varying rate: means over the window (angle change / duration)
         span = float(t[-1] - t[0])
         omega_true = float(true_ang[win[-1]] - true_ang[win[0]]) / span
         measured = float(data.modal_angle[win[-1]] - data.modal_angle[win[0]]) / span
         w = np.diff(t)
-        analytic = float(np.sum(0.5 * (analytic_each[1:] + analytic_each[:-1]) * w) / span)
+        paper = float(np.sum(0.5 * (paper_each[1:] + paper_each[:-1]) * w) / span)
+        each = np.array([prediction.mean_rate(float(r)) for r in rates])
+        if not np.all(np.isfinite(each)):      # no pumped limit cycle: free oscillations
+            each = paper_each
+        analytic = float(np.sum(0.5 * (each[1:] + each[:-1]) * w) / span)
     linear = eta * omega_true
     nonlinear = analytic - linear
     drift = measured / eta - omega_true
@@ -322,6 +344,10 @@ def segment_stats(data: BagData, seg: Segment, win: np.ndarray, model, true_ang:
         "analytic_precession_rate_rad_s": analytic,
         "analytic_linear_rate_rad_s": linear,
         "analytic_nonlinear_rate_rad_s": nonlinear,
+        "paper_precession_rate_rad_s": paper,
+        "lock_in_rate_rad_s": prediction.lock_in_rate,
+        "analytic_law": "adler" if math.isfinite(prediction.drift_amplitude) else "eq4.7",
+        "half_turns": half_turns,
         "drift_rad_s": drift,
         "drift_deg_h": drift * RAD_S_TO_DEG_H,
         "analytic_drift_rad_s": nonlinear / eta,

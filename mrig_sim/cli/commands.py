@@ -196,8 +196,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         print(f"true angle             {s['true_angle_rad']:+.9f} rad")
         print(f"estimated angle        {s['estimated_angle_rad']:+.9f} rad")
         print(f"precession (measured)  {s['measured_precession_rate_rad_s']:+.9f} rad/s (modal, "
-              f"last constant-rate segment)")
-        print(f"precession (analytic)  {s['analytic_precession_rate_rad_s']:+.9f} rad/s (4.7)")
+              f"last constant-rate segment, whole half-turns)")
+        print(f"precession (analytic)  {s['analytic_precession_rate_rad_s']:+.9f} rad/s (Adler "
+              f"reduction; lock-in {s['lock_in_rate_rad_s']:.4g} rad/s)")
+        print(f"precession (paper)     {s['paper_precession_rate_rad_s']:+.9f} rad/s (4.7 on "
+              f"the recorded r, q)")
         print(f"energy / quadrature    {s['energy']:.6e} / {s['quadrature']:+.3e}")
         print(f"rim amplitude max      {s['amplitude_max']:.4f} of the gap")
     if result.status == "contact":

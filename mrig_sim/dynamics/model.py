@@ -23,6 +23,7 @@ from mrig_sim.resonator.reduction import (
 )
 
 from .orbital import state_for_standing_wave
+from .precession import PrecessionPrediction, predict_precession
 from .slow_flow import SlowFlow, rest_growth_rate
 from .system import ModalSystem
 
@@ -70,3 +71,8 @@ class GyroModel:
     def rest_growth_rate(self) -> float:
         """Growth rate [1/s] of small oscillations (> 0: the pump sustains them)."""
         return rest_growth_rate(self.system)
+
+    @cached_property
+    def precession_prediction(self) -> PrecessionPrediction:
+        """Adler reduction of the defects on the pumped limit cycle (analytic, ~5 ms)."""
+        return predict_precession(self.basis, self.coefficients, self.flow)

@@ -106,3 +106,31 @@ class PatternAngleUnwrapper:
         delta = (wrapped - self.value + 0.5 * math.pi) % math.pi - 0.5 * math.pi
         self.value += delta
         return self.value
+
+
+def whole_turn_mean_rate(t: np.ndarray, theta: np.ndarray) -> tuple[float, int]:
+    """Mean d theta/dt [rad/s] over the largest whole number of half-turns ending at t[-1].
+
+    ``theta`` is the unwrapped modal angle (period pi), so a half-turn is one period of any
+    drift periodic in theta (Adler's equation): the mean over whole half-turns has no window
+    bias.  The start of the window is the last time before t[-1] at which theta was k pi away
+    from its final value (linear interpolation).  Returns (rate, k); with fewer than one
+    half-turn in the data (locked or slow) the least-squares slope and k = 0.
+    """
+    t = np.asarray(t, dtype=float)
+    theta = np.asarray(theta, dtype=float)
+    total = float(theta[-1] - theta[0])
+    turns = int(abs(total) // math.pi)
+    if turns == 0 or len(t) < 3:
+        if len(t) < 2:
+            return math.nan, 0
+        return float(np.polyfit(t - t[0], theta, 1)[0]), 0
+    target = theta[-1] - math.copysign(turns * math.pi, total)
+    diff = theta - target
+    cross = np.nonzero(np.sign(diff[:-1]) * np.sign(diff[1:]) <= 0)[0]
+    i = int(cross[-1])
+    frac = diff[i] / (diff[i] - diff[i + 1]) if diff[i] != diff[i + 1] else 0.0
+    t_start = t[i] + frac * (t[i + 1] - t[i])
+    if not t[-1] > t_start:
+        return float(np.polyfit(t - t[0], theta, 1)[0]), 0
+    return float((theta[-1] - target) / (t[-1] - t_start)), turns

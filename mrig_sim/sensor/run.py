@@ -20,7 +20,7 @@ from scipy.integrate import solve_ivp
 
 from mrig_sim.dynamics.analytic import free_precession_rate, instantaneous_precession_rate
 from mrig_sim.dynamics.model import GyroModel
-from mrig_sim.dynamics.orbital import rim_amplitude
+from mrig_sim.dynamics.orbital import rim_amplitude, whole_turn_mean_rate
 from mrig_sim.dynamics.stepper import SlowFlowStepper
 
 from .profiles import RateProfile
@@ -142,17 +142,21 @@ def summarize(res: RunResult, duration: float) -> dict:
     """The ``--json`` summary (see ``mrig-sim simulate --help``)."""
     coeffs = res.model.coefficients
     window = _last_constant_window(res.profile, duration, float(res.time[-1]))
-    measured = analytic = math.nan
+    prediction = res.model.precession_prediction
+    measured = analytic = paper = math.nan
     seg = None
     if window is not None:
         lo, hi, rate = window
         sel = (res.time >= lo - 1e-12) & (res.time <= hi + 1e-12)
         if np.count_nonzero(sel) >= 3:
             tt, th = res.time[sel], res.modal_angle[sel]
-            measured = float(np.polyfit(tt - tt[0], th, 1)[0])
-            analytic = float(np.mean([free_precession_rate(coeffs, rate, r, q) for r, q in
-                                      zip(res.major[sel], res.quadrature[sel], strict=True)]))
-            seg = {"t_start": lo, "t_end": hi, "true_rate_rad_s": rate}
+            measured, turns = whole_turn_mean_rate(tt, th)
+            analytic = prediction.mean_rate(rate)
+            paper = float(np.mean([free_precession_rate(coeffs, rate, r, q) for r, q in
+                                   zip(res.major[sel], res.quadrature[sel], strict=True)]))
+            if not math.isfinite(analytic):    # no pumped limit cycle: free law (4.7)
+                analytic = paper
+            seg = {"t_start": lo, "t_end": hi, "true_rate_rad_s": rate, "half_turns": turns}
     return {
         "status": res.status,
         "message": res.message,
@@ -162,6 +166,10 @@ def summarize(res: RunResult, duration: float) -> dict:
         "estimated_angle_rad": float(res.estimated_angle[-1]),
         "measured_precession_rate_rad_s": measured,
         "analytic_precession_rate_rad_s": analytic,
+        "lock_in_rate_rad_s": prediction.lock_in_rate,
+        "drift_amplitude_rad_s": prediction.drift_amplitude,
+        "paper_precession_rate_rad_s": paper,
+        "analytic_law": "adler" if math.isfinite(prediction.drift_amplitude) else "eq4.7",
         "analytic_linear_rate_rad_s": (coeffs.eta * seg["true_rate_rad_s"] if seg else math.nan),
         "rate_segment": seg,
         "energy": float(res.energy[-1]),
