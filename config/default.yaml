@@ -31,6 +31,9 @@ mrig_gyro:
     electrodes:
       # fraction of the rim circumference covered by electrodes (scales the electrostatic terms; 1 = full rim, as in the paper)
       coverage: 1.0  # (0, 1]
+    electrostatics:
+      # 'exact': the co-energy integrated exactly over the rim and the exact 0/1 meander harmonics; 'quartic': the paper's 4th-order co-energy and first-harmonic meander (for comparing with the paper's figures)
+      model: 'exact'  # one of 'exact', 'quartic'
     excitation:
       # DC voltage W on every electrode group
       dc_voltage: 10.0  # [0, 200] V

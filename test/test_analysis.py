@@ -48,7 +48,9 @@ def test_ideal_disk_precesses_at_the_analytic_rate(ideal):
         assert s["analytic_linear_rate_rad_s"] == eta * s["true_rate_rad_s"]
         assert abs(s["analytic_nonlinear_rate_rad_s"]) < 1e-9
         if s["true_rate_rad_s"] == 0.0:
-            assert abs(meas) < 1e-9 and s["scale_factor"] is None
+            # after a rate step the orbit's small q (~ eta Omega / relaxation rate) relaxes and
+            # turns the pattern a little: ~3e-9 rad/s left in the window (exact model)
+            assert abs(meas) < 1e-8 and s["scale_factor"] is None
         else:
             assert meas == pytest.approx(ana, rel=1e-6)
             assert s["scale_factor"] == pytest.approx(1.0, abs=1e-6)
@@ -80,6 +82,7 @@ def test_large_quadrature_drifts_as_eq_4_7_with_the_right_sign(tmp_path, sign):
     (With detuning 0 the static softening turns A and B at +-435 rad/s in the averaging
     frame; RK4 needs max_step 5e-5 s for 1e-6 -- the default 2.5e-4 s gives 1.6e-5.)"""
     params = ParameterSet({"excitation.ac_voltage": 0.0, "excitation.dc_voltage": 5.0,
+                           "electrostatics.model": "quartic",      # (4.7) is the quartic law
                            "resonator.quality_factor": 1e12, "integration.max_step": 5e-5,
                            "excitation.detuning_mode": "fixed", "excitation.detuning": 0.0})
     x0 = [0.45, 0.0, 0.0, 0.15 * sign]          # A = (a+n)/2, B = (a-n)/2: q = |A| - |B|
@@ -121,7 +124,7 @@ def test_defect_drift_has_the_sign_of_the_lock_in_deficit(tmp_path, rate):
     paper_unexplained = (s["measured_precession_rate_rad_s"]
                          - s["paper_precession_rate_rad_s"]) / rep["summary"]["eta"]
     assert abs(paper_unexplained) > 0.5 * abs(s["drift_rad_s"])
-    assert s["analytic_law"] == "adler" and s["lock_in_rate_rad_s"] == pytest.approx(16.6,
+    assert s["analytic_law"] == "adler" and s["lock_in_rate_rad_s"] == pytest.approx(16.08,
                                                                                    rel=1e-2)
     assert np.sign(s["angle_error_rad"]) == -np.sign(rate)
     assert s["parameters"]["defects.density_amplitude"] == 1e-6

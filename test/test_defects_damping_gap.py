@@ -60,7 +60,7 @@ def test_gap_splits_the_pair_electrostatically(table1_basis):
     # first order in g: the static stiffness K - e P0 E2 splits by e P0 * 3 g / (1-g^2)^(5/2)
     g = 1e-3
     c = modal_coefficients(table1_basis, 68230.0, Excitation(10.0, 4.0), Defects(
-        gap_amplitude=g, gap_angle=0.4))
+        gap_amplitude=g, gap_angle=0.4), electrostatics_model="quartic")   # E2 exact in g
     lam = np.linalg.eigvalsh(c.static_stiffness_matrix)
     assert lam[1] - lam[0] == pytest.approx(c.electrostatic * c.voltage_squared[0] * 3 * g
                                             / (1 - g * g) ** 2.5, rel=1e-9)

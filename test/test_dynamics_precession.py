@@ -54,7 +54,7 @@ def test_free_precession_of_the_ideal_linear_disk(table1_basis):
 def test_nonlinear_drift_matches_eq_4_7(table1_basis):
     # free oscillations (W = 5 V static, no pump) on an elliptic orbit: q != 0 drifts
     coeffs = modal_coefficients(table1_basis, 1e12, Excitation(5.0, 0.0, 0.0, "fixed"),
-                                Defects())
+                                Defects(), electrostatics_model="quartic")   # (4.7): quartic
     flow = SlowFlow.from_system(ModalSystem.from_coefficients(coeffs))
     big_a, big_b = 0.3, 0.15                      # |A|, |B|: r = 0.45, q = 0.15
     x0 = np.array([big_a + big_b, 0.0, 0.0, big_a - big_b])   # A = (a+n)/2, B = (a-n)/2
@@ -121,7 +121,8 @@ def test_status_decayed_below_threshold_and_contact_above():
     low = simulate(ParameterSet({"excitation.ac_voltage": 1.0}), parse_profile("constant:1"),
                    0.2, 1000.0)
     assert low.status == "decayed" and "threshold" in low.message
-    high = simulate(ParameterSet({"excitation.ac_voltage": 12.0}), parse_profile("constant:1"),
+    # exact electrostatics: bounded orbits up to dW ~ 20 V (r = 0.91); at 30 V pull-in
+    high = simulate(ParameterSet({"excitation.ac_voltage": 30.0}), parse_profile("constant:1"),
                     0.5, 1000.0)
     assert high.status == "contact" and "contact" in high.message
     assert high.summary["amplitude_max"] >= 1.0
@@ -194,21 +195,27 @@ def test_batch_readout_equals_the_node_core_readout():
     assert np.allclose(rates, res.estimated_rate[1:], rtol=0, atol=1e-9)
 
 
-@pytest.mark.parametrize("ac_voltage", [8.0, 6.0])
-def test_contact_status_and_amplitude_do_not_depend_on_the_pattern_angle(ac_voltage):
+@pytest.mark.parametrize("model,ac_voltage", [("quartic", 8.0), ("quartic", 6.0),
+                                              ("exact", 30.0), ("exact", 12.0)])
+def test_contact_status_and_amplitude_do_not_depend_on_the_pattern_angle(model, ac_voltage):
     # issue 8 item 7: the rim maximum is the major semi-axis r, whatever the orientation.
-    # dW = 8 V overshoots to the gap (contact at every angle); dW = 6 V stays inside.  The
-    # ideal disk is rotation invariant, so the runs differ only by RK4 round-off: the
-    # amplitude maximum agrees to 1e-9 (rounding of a rotated state, ~1e-15 per step).
+    # quartic: dW = 8 V overshoots to the gap (contact at every angle), 6 V stays inside;
+    # exact: pull-in at 30 V, 12 V stays inside (r = 0.82).  The ideal disk is rotation
+    # invariant, so the runs differ only by round-off of a rotated state (~1e-15 per step,
+    # amplified by the build-up): the amplitude maximum agrees to 1e-8.
     angles = (0.0, 0.2618, float(np.random.default_rng(8).uniform(-math.pi, math.pi)))
     runs = [simulate(ParameterSet({"excitation.ac_voltage": ac_voltage,
+                                   "electrostatics.model": model,
                                    "initial.pattern_angle": ang}),
                      parse_profile("constant:0"), 0.3, 1000.0) for ang in angles]
     statuses = {r.status for r in runs}
     assert len(statuses) == 1
-    assert statuses == ({"contact"} if ac_voltage == 8.0 else {"ok"})
+    contact = ac_voltage in (8.0, 30.0)
+    assert statuses == ({"contact"} if contact else {"ok"})
     amax = [r.summary["amplitude_max"] for r in runs]
-    assert max(amax) - min(amax) < 1e-9
-    if ac_voltage == 8.0:
+    # at pull-in (exact force ~ (1 - r^2)^(-3/2)) the overshoot of the first state beyond
+    # the gap amplifies round-off: there the maxima agree to 1e-2 (measured 1.5e-3)
+    assert max(amax) - min(amax) < (1e-2 if model == "exact" and contact else 1e-8)
+    if contact:
         assert min(amax) >= 1.0
         assert len({len(r.time) for r in runs}) == 1         # contact at the same sample

@@ -16,8 +16,10 @@ from mrig_sim.params import ParameterSet
 from mrig_sim.sensor.profiles import parse_profile
 from mrig_sim.sensor.run import simulate
 
-#: steady pumped amplitude at the defaults: start on the limit cycle, no build-up transient
-STEADY = 0.5097
+#: steady pumped amplitude at the defaults (exact electrostatics): start on the limit cycle
+STEADY = 0.4493
+#: the paper's electrostatics (the closed-form drift law of section 7.1 is for it)
+QUARTIC = ParameterSet({"electrostatics.model": "quartic"})
 
 CASES = {
     "density": {"defects.density_amplitude": 3e-7, "defects.density_angle": 0.3},
@@ -37,11 +39,11 @@ def measured(params: ParameterSet, rate: float, duration: float) -> dict:
     return res.summary
 
 
-def test_pumped_drift_law_is_the_averaged_flow(default_params):
-    # closed form (docs/model.md 7.1) against the exact rate of the averaged vector field;
-    # relative 1e-8: the flow's coefficients come from a 32-point quadrature (round-off 1e-12
-    # on terms that cancel by ~1e3 at small q)
-    model = GyroModel.from_parameters(default_params)
+def test_pumped_drift_law_is_the_averaged_flow():
+    # closed form (docs/model.md 7.1, quartic electrostatics) against the exact rate of the
+    # averaged vector field; relative 1e-8: the flow's coefficients come from a 32-point
+    # quadrature (round-off 1e-12 on terms that cancel by ~1e3 at small q)
+    model = GyroModel.from_parameters(QUARTIC)
     rng = np.random.default_rng(8)
     for _ in range(20):
         x = rng.normal(size=4) * rng.uniform(0.05, 0.4)
@@ -51,11 +53,11 @@ def test_pumped_drift_law_is_the_averaged_flow(default_params):
                 exact, rel=1e-8, abs=1e-9)
 
 
-def test_pump_quadrature_coupling_opposes_eq_4_7(default_params):
+def test_pump_quadrature_coupling_opposes_eq_4_7():
     # near the pumped limit cycle (q small) the pump term is ~ -2.6x the A8 term of (4.7)
-    model = GyroModel.from_parameters(default_params)
-    res = simulate(ParameterSet({"initial.amplitude": STEADY}), parse_profile("constant:0"),
-                   0.2, 1000.0)
+    model = GyroModel.from_parameters(QUARTIC)
+    res = simulate(QUARTIC.updated({"initial.amplitude": 0.5097}),
+                   parse_profile("constant:0"), 0.2, 1000.0)
     x = res.state[-1] + np.array([0.0, 0.0, 0.0, 2e-3])    # add a little quadrature
     c = model.coefficients
     el = orbital_elements(x)

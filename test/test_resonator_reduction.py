@@ -41,9 +41,11 @@ def basis(beta: float = 0.5, n: int = 3):
 
 
 def coefficients(b, dr=0.0, pr=0.0, de=0.0, pe=0.0, w=10.0, dw=4.0):
+    # the paper's model (quartic co-energy, first-harmonic meander): Table 1 comparisons
     return modal_coefficients(b, Q_TABLE1, Excitation(dc_voltage=w, ac_voltage=dw),
                               Defects(density_amplitude=dr, density_angle=pr,
-                                      stiffness_amplitude=de, stiffness_angle=pe))
+                                      stiffness_amplitude=de, stiffness_angle=pe),
+                              electrostatics_model="quartic")
 
 
 # --------------------------------------------------------------------- ideal-disk facts

@@ -88,7 +88,7 @@ def test_bad_inputs_are_rejected_and_change_nothing():
 
 
 def test_contact_freezes_with_finite_state_until_reset():
-    model = GyroModel.from_parameters(ParameterSet({"excitation.ac_voltage": 12.0}))
+    model = GyroModel.from_parameters(ParameterSet({"excitation.ac_voltage": 30.0}))
     st = SlowFlowStepper(model.flow, model.initial_state())
     for _ in range(50):
         st.step(1e-3, 1.0)

@@ -114,7 +114,48 @@ class BranchPoint:
 
 
 def _single_mode_fixed_points(flow: SlowFlow, samples: int = 721) -> list[tuple[float, float]]:
-    """(amplitude, phase beta) of nonzero fixed points with S = 0: x = R (cos b, sin b, 0, 0)."""
+    """(amplitude, phase beta) of nonzero fixed points with S = 0: x = R (cos b, sin b, 0, 0).
+
+    Polynomial (quartic) flow: exact 1-D root search over beta.  Exact electrostatics: the
+    fixed points of the same system with the quartic force seed a Newton (hybrd) solve of
+    (a', m') = 0 at b = n = 0 on the exact flow.
+    """
+    if flow.exact is not None:
+        return _exact_fixed_points(flow, samples)
+    return _polynomial_fixed_points(flow, samples)
+
+
+def _exact_fixed_points(flow: SlowFlow, samples: int) -> list[tuple[float, float]]:
+    from scipy.optimize import fsolve  # noqa: PLC0415
+
+    seed_flow = SlowFlow.from_system(ModalSystem.from_coefficients(replace(
+        flow.system.coefficients, electrostatics_model="quartic")))
+    kernel = flow.kernel()
+    out: list[tuple[float, float]] = []
+    for amp, beta in _polynomial_fixed_points(seed_flow, samples):
+        if amp >= 1.0:
+            continue
+
+        def residual(am: np.ndarray) -> list[float]:
+            d = kernel(float(am[0]), float(am[1]), 0.0, 0.0, 0.0)
+            return [d[0] / flow.omega, d[1] / flow.omega]
+
+        sol, _, ier, _ = fsolve(residual, [amp * math.cos(beta), amp * math.sin(beta)],
+                                full_output=True, xtol=1e-13)
+        r = math.hypot(sol[0], sol[1])
+        if ier != 1 or not 1e-6 < r < 1.0 or max(abs(v) for v in residual(sol)) > 1e-12:
+            continue
+        b = math.atan2(sol[1], sol[0]) % math.pi
+        if sol[0] * math.cos(b) + sol[1] * math.sin(b) < 0:
+            r = -r
+        r = abs(r)
+        if all(abs(r - a0) > 1e-9 or abs(b - b0) > 1e-7 for a0, b0 in out):
+            out.append((r, b if math.hypot(r * math.cos(b) - sol[0],
+                                           r * math.sin(b) - sol[1]) < 1e-9 else b + math.pi))
+    return out
+
+
+def _polynomial_fixed_points(flow: SlowFlow, samples: int = 721) -> list[tuple[float, float]]:
     lin, cub = flow.linear, flow.cubic
 
     def parts(beta: float) -> tuple[np.ndarray, np.ndarray]:

@@ -50,7 +50,8 @@ class GyroModel:
                 config.geometry, config.material, config.mode_number):
             basis = reduce_structure(config.geometry, config.material, config.mode_number)
         coeffs = modal_coefficients(basis, config.quality_factor, config.excitation,
-                                    config.defects, config.electrode_coverage)
+                                    config.defects, config.electrode_coverage,
+                                    config.electrostatics_model)
         system = ModalSystem.from_coefficients(coeffs)
         return cls(config=config, basis=basis, coefficients=coeffs, system=system,
                    flow=SlowFlow.from_system(system),

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .exact_electrostatics import PSI_POINTS, exact_flow_rhs, psi_grid
 from .system import J, ModalSystem
 
 PHASE_POINTS = 32
@@ -36,6 +37,24 @@ MONOMIALS = tuple(itertools.combinations_with_replacement(range(4), 3))
 _MI = np.array([m[0] for m in MONOMIALS])
 _MJ = np.array([m[1] for m in MONOMIALS])
 _MK = np.array([m[2] for m in MONOMIALS])
+#: MONOMIALS as an int array (20, 3) for the compiled kernel
+MONOMIAL_INDEX = np.array(MONOMIALS, dtype=np.int64)
+
+
+@dataclass(frozen=True)
+class ExactPart:
+    """Data of the exact electrostatic force's fast-phase mean (``electrostatics: exact``).
+
+    ``weight[i] = omega e V^2(psi_i) / (N nu)`` [1/s]; ``hessian`` = E2 (its linear part is in
+    ``SlowFlow.linear``); ``gap`` = (g cos phi_g, g sin phi_g).
+    """
+
+    cos_psi: np.ndarray
+    sin_psi: np.ndarray
+    weight: np.ndarray
+    mass_inverse: np.ndarray
+    hessian: np.ndarray
+    gap: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -56,6 +75,7 @@ class SlowFlow:
     eta: float
     nu: float
     system: ModalSystem
+    exact: ExactPart | None = None
 
     @classmethod
     def from_system(cls, system: ModalSystem) -> SlowFlow:
@@ -64,7 +84,10 @@ class SlowFlow:
         l0, l1 = _averaged_linear(system, grid)
         psi, phi, _, proj = grid
         volt2 = system.voltage_squared_at(psi)
-        tensors = np.array([system.cubic_tensor_at(v) for v in volt2])   # (s, 2,2,2,2)
+        if system.exact:    # electrostatic force beyond the linear part: ExactPart
+            tensors = np.array([system.geometric_cubic] * len(psi))
+        else:
+            tensors = np.array([system.cubic_tensor_at(v) for v in volt2])   # (s, 2,2,2,2)
         full = -np.einsum("spi,ij,sjklm,ska,slb,smc->pabc", proj, system.mass_inverse, tensors,
                           phi, phi, phi, optimize=True) / PHASE_POINTS
         cubic = np.zeros((4, len(MONOMIALS)))
@@ -72,16 +95,73 @@ class SlowFlow:
             for perm in set(itertools.permutations(mono)):
                 cubic[:, col] += full[(slice(None),) + perm]
         w = system.omega
-        return cls(linear=w * l0, coriolis=l1, cubic=w * cubic, omega=w, eta=system.eta,
+        flow = cls(linear=w * l0, coriolis=l1, cubic=w * cubic, omega=w, eta=system.eta,
                    nu=system.nu, system=system)
+        if system.exact:
+            exact_psi, cos_psi, sin_psi = psi_grid(PSI_POINTS)
+            weight = (w * system.electrostatic * system.voltage_squared_at(exact_psi)
+                      / (PSI_POINTS * system.nu))
+            object.__setattr__(flow, "exact", ExactPart(
+                cos_psi=cos_psi, sin_psi=sin_psi, weight=np.ascontiguousarray(weight),
+                mass_inverse=np.ascontiguousarray(system.mass_inverse),
+                hessian=np.ascontiguousarray(system.electrostatic_quadratic),
+                gap=np.array(system.gap, dtype=float)))
+        return flow
+
+    def kernel(self):
+        """Cached :meth:`_build_kernel`."""
+        if "_kernel" not in self.__dict__:
+            self.__dict__["_kernel"] = self._build_kernel()
+        return self.__dict__["_kernel"]
+
+    def _build_kernel(self):
+        """``(x0, x1, x2, x3, rate) -> (dx0, dx1, dx2, dx3)`` [1/s] with the exact force
+        (numba-compiled, :func:`~mrig_sim.dynamics.exact_electrostatics.exact_flow_rhs`);
+        None for the quartic model (the stepper compiles the polynomial itself)."""
+        if self.exact is None:
+            return None
+        ex = self.exact
+
+        def cleaned(arr: np.ndarray) -> np.ndarray:
+            # as the stepper's compiled polynomial: coefficients below 1e-11 of the largest
+            # of their kind are quadrature round-off of exact zeros (e.g. C-S couplings that
+            # the symmetry forbids) and are dropped
+            out = np.array(arr, dtype=float)
+            out[np.abs(out) <= 1e-11 * max(float(np.max(np.abs(out))), 1e-300)] = 0.0
+            return np.ascontiguousarray(out)
+
+        args = (cleaned(self.linear), cleaned(self.coriolis),
+                cleaned(self.cubic), MONOMIAL_INDEX, ex.cos_psi, ex.sin_psi,
+                ex.weight, cleaned(ex.mass_inverse), cleaned(ex.hessian), ex.gap)
+
+        def rhs(x0: float, x1: float, x2: float, x3: float, rate: float):
+            return exact_flow_rhs(x0, x1, x2, x3, rate, *args)
+
+        return rhs
 
     def rhs(self, x: np.ndarray, rate: float) -> np.ndarray:
         """dx/dt [1/s] at state x for the base rate ``rate`` [rad/s]."""
+        x = np.asarray(x, dtype=float)
+        if self.exact is not None:
+            return np.array(self.kernel()(float(x[0]), float(x[1]), float(x[2]), float(x[3]),
+                                          float(rate)))
         mono = x[_MI] * x[_MJ] * x[_MK]
         return (self.linear + rate * self.coriolis) @ x + self.cubic @ mono
 
     def jacobian(self, x: np.ndarray, rate: float) -> np.ndarray:
-        """d(rhs)/dx (4x4) [1/s]."""
+        """d(rhs)/dx (4x4) [1/s] (exact model: central differences, h = 1e-6, relative
+        error ~1e-10)."""
+        x = np.asarray(x, dtype=float)
+        if self.exact is not None:
+            f = self.kernel()
+            jac = np.empty((4, 4))
+            for k in range(4):
+                hk = 1e-6
+                xp, xm = x.copy(), x.copy()
+                xp[k] += hk
+                xm[k] -= hk
+                jac[:, k] = (np.array(f(*xp, rate)) - np.array(f(*xm, rate))) / (2.0 * hk)
+            return jac
         jac = self.linear + rate * self.coriolis
         eye = np.eye(4)
         dmono = (eye[_MI] * (x[_MJ] * x[_MK])[:, None] + eye[_MJ] * (x[_MI] * x[_MK])[:, None]
@@ -89,6 +169,18 @@ class SlowFlow:
         return jac + self.cubic @ dmono
 
     def spectral_radius_bound(self, amplitude: float, rate: float) -> float:
+        """Upper bound [1/s] of |eigenvalue| of the Jacobian for |x| <= amplitude (quartic
+        model; the exact model adds the electrostatic part's bound at that amplitude)."""
+        bound = self._polynomial_radius_bound(amplitude, rate)
+        if self.exact is not None and amplitude < 1.0:
+            # |d(grad Phi - q)/dq| <= (1 + 2 s^2)/(1 - s^2)^(5/2) - 1 (g = 0) at s = amplitude
+            s2 = amplitude * amplitude
+            bound += float(np.max(np.abs(self.exact.weight))) * PSI_POINTS * (
+                (1.0 + 2.0 * s2) / (1.0 - s2) ** 2.5 - 1.0) * float(
+                np.linalg.norm(self.exact.mass_inverse, 2))
+        return bound
+
+    def _polynomial_radius_bound(self, amplitude: float, rate: float) -> float:
         """Upper bound [1/s] of |eigenvalue| of the Jacobian for |x| <= amplitude."""
         lin = np.linalg.norm(self.linear + rate * self.coriolis, 2)
         cub = 3.0 * np.sum(np.abs(self.cubic)) * amplitude ** 2

@@ -39,6 +39,9 @@ def compile_rhs(flow: SlowFlow):
     zeros of the averaged equations up to quadrature round-off and are dropped.  The tests
     check the compiled field against :meth:`SlowFlow.rhs`.
     """
+    kernel = flow.kernel()
+    if kernel is not None:          # exact electrostatics: the numba-compiled field
+        return kernel
     lin, cor, cub = flow.linear, flow.coriolis, flow.cubic
     tol_l = ZERO_TOLERANCE * max(float(np.max(np.abs(lin))), 1e-300)
     tol_c = ZERO_TOLERANCE * max(float(np.max(np.abs(cor))), 1e-300)
@@ -171,8 +174,15 @@ class SlowFlowStepper:
             y3 = x3 + s * (k0[3] + 2.0 * (k1[3] + k2[3]) + k3[3])
             # rim maximum r = |A| + |B| (major semi-axis) >= 1: contact (also NaN)
             if not (math.hypot(y0 + y3, y2 - y1) + math.hypot(y0 - y3, y2 + y1) < 2.0):
+                at_gap = True
                 if all(math.isfinite(v) for v in (y0, y1, y2, y3)):
                     x0, x1, x2, x3 = y0, y1, y2, y3     # the first state at the gap
+                else:       # not finite: refine this sub-step (see _refined_substep)
+                    (x0, x1, x2, x3), at_gap = self._refined_substep((x0, x1, x2, x3), h,
+                                                                     r0, slope)
+                    self._rho_key = None
+                if not at_gap:
+                    continue
                 self._x = (x0, x1, x2, x3)
                 self.time += (i + 1) * h
                 self.status = "contact"
@@ -183,6 +193,41 @@ class SlowFlowStepper:
         self.time += dt
         self.substeps += count
         return self.status
+
+    def _refined_substep(self, x: tuple[float, float, float, float], h: float, r0: float,
+                         slope: float) -> tuple[tuple[float, float, float, float], bool]:
+        """Redo one sub-step of length ``h`` from ``x`` in 2, 4, 8, ... RK4 pieces after it
+        gave a non-finite state (RK4 outside its stability region, or a stage beyond the
+        gap where the exact electrostatic force is undefined).  Returns (state, at_gap):
+        the end state with at_gap False, or the first (finite) piece end at the gap (or
+        the last finite one, when 2^20 pieces still fail) with at_gap True."""
+        f = self._rhs
+        for level in range(1, 21):
+            pieces = 2 ** level
+            hp = h / pieces
+            y = x
+            ok = True
+            for k in range(pieces):
+                ra = r0 + slope * k * hp
+                rm, rb = ra + slope * 0.5 * hp, ra + slope * hp
+                x0, x1, x2, x3 = y
+                k0 = f(x0, x1, x2, x3, ra)
+                hh = 0.5 * hp
+                k1 = f(x0 + hh * k0[0], x1 + hh * k0[1], x2 + hh * k0[2], x3 + hh * k0[3], rm)
+                k2 = f(x0 + hh * k1[0], x1 + hh * k1[1], x2 + hh * k1[2], x3 + hh * k1[3], rm)
+                k3 = f(x0 + hp * k2[0], x1 + hp * k2[1], x2 + hp * k2[2], x3 + hp * k2[3],
+                       rb)
+                z = tuple(y[j] + hp / 6.0 * (k0[j] + 2.0 * (k1[j] + k2[j]) + k3[j])
+                          for j in range(4))
+                if not all(math.isfinite(v) for v in z):
+                    ok = False
+                    break
+                y = z
+                if rim_amplitude(np.array(y)) >= 1.0:
+                    return y, True
+            if ok:
+                return y, False
+        return y, True
 
     def precession_rate(self, rate: float) -> float:
         """Instantaneous modal pattern-angle rate d theta/dt [rad/s] at the current state.

@@ -24,6 +24,8 @@ import numpy as np
 
 from mrig_sim.resonator.reduction import ModalCoefficients
 
+from .exact_electrostatics import gap_gradient
+
 J = np.array([[0.0, 1.0], [-1.0, 0.0]])
 
 
@@ -59,7 +61,10 @@ class ModalSystem:
     coefficients: ModalCoefficients
     damping_matrix: np.ndarray       # D (2x2)
     electrostatic_quadratic: np.ndarray   # E2 (2x2)
-    electrostatic_cubic: np.ndarray  # T for grad P_e
+    electrostatic_cubic: np.ndarray  # T for grad P_e (quartic model)
+    electrostatics_model: str = "quartic"
+    meander_harmonics: tuple[float, ...] = ()   # P3, P5, ... of sin(k Lambda t), k = 3, 5
+    gap: tuple[float, float] = (0.0, 0.0)       # g cos phi_g, g sin phi_g
 
     @classmethod
     def from_coefficients(cls, coeffs: ModalCoefficients) -> ModalSystem:
@@ -71,7 +76,16 @@ class ModalSystem:
                    geometric_cubic=cubic_force_tensor(coeffs.quartic),
                    detuning=coeffs.detuning, coefficients=coeffs,
                    damping_matrix=coeffs.damping_matrix, electrostatic_quadratic=e2,
-                   electrostatic_cubic=cubic_force_tensor(pe))
+                   electrostatic_cubic=cubic_force_tensor(pe),
+                   electrostatics_model=coeffs.electrostatics_model,
+                   meander_harmonics=tuple(coeffs.meander_harmonics),
+                   gap=(coeffs.gap_amplitude * math.cos(coeffs.gap_angle),
+                        coeffs.gap_amplitude * math.sin(coeffs.gap_angle)))
+
+    @property
+    def exact(self) -> bool:
+        """True for the exact electrostatic force (``electrostatics.model: exact``)."""
+        return self.electrostatics_model == "exact"
 
     @property
     def nu(self) -> float:
@@ -81,7 +95,10 @@ class ModalSystem:
     def voltage_squared_at(self, psi: np.ndarray | float) -> np.ndarray | float:
         """V^2 [V^2] at fast phase psi = nu tau (pump phase 2 psi)."""
         p0, p1, p2 = self.voltage_squared
-        return p0 + p1 * np.sin(2.0 * psi) + p2 * np.cos(4.0 * psi)
+        out = p0 + p1 * np.sin(2.0 * psi) + p2 * np.cos(4.0 * psi)
+        for j, pk in enumerate(self.meander_harmonics):   # sin(k Lambda t), k = 3, 5, ...
+            out = out + pk * np.sin(2.0 * (2 * j + 3) * psi)
+        return out
 
     def cubic_tensor_at(self, volt2: float) -> np.ndarray:
         """Tensor of F3 at a given V^2."""
@@ -93,18 +110,22 @@ class ModalSystem:
         Scalar arithmetic (this is called ~40 times per fast period by solve_ivp).
         """
         c, s, dc, ds = (float(v) for v in y)
-        p0, p1, p2 = self.voltage_squared
-        psi = self.nu * tau
-        volt2 = p0 + p1 * math.sin(2.0 * psi) + p2 * math.cos(4.0 * psi)
+        volt2 = float(self.voltage_squared_at(self.nu * tau))
         g = self._geometric_monomials
-        ge = self._electrostatic_monomials
         el = -self.electrostatic * volt2
         c3, c2s, cs2, s3 = c * c * c, c * c * s, c * s * s, s * s * s
-        f_c = (g[0] + el * ge[0]) * c3 + (g[1] + el * ge[1]) * c2s \
-            + (g[2] + el * ge[2]) * cs2 + (g[3] + el * ge[3]) * s3
-        f_s = (g[4] + el * ge[4]) * c3 + (g[5] + el * ge[5]) * c2s \
-            + (g[6] + el * ge[6]) * cs2 + (g[7] + el * ge[7]) * s3
-        k = self.stiffness - self.electrostatic * volt2 * self.electrostatic_quadratic
+        f_c = g[0] * c3 + g[1] * c2s + g[2] * cs2 + g[3] * s3
+        f_s = g[4] * c3 + g[5] * c2s + g[6] * cs2 + g[7] * s3
+        if self.exact:            # e V^2 grad Phi, exact in q (first order in the gap)
+            fe_c, fe_s = gap_gradient(c, s, self.gap[0], self.gap[1])
+            f_c += el * fe_c
+            f_s += el * fe_s
+            k = self.stiffness
+        else:
+            ge = self._electrostatic_monomials
+            f_c += el * (ge[0] * c3 + ge[1] * c2s + ge[2] * cs2 + ge[3] * s3)
+            f_s += el * (ge[4] * c3 + ge[5] * c2s + ge[6] * cs2 + ge[7] * s3)
+            k = self.stiffness - self.electrostatic * volt2 * self.electrostatic_quadratic
         d = self.damping_matrix
         gyro = 2.0 * self.eta * rate_hat
         f_c += d[0, 0] * dc + d[0, 1] * ds + gyro * ds + k[0, 0] * c + k[0, 1] * s

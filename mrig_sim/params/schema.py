@@ -91,6 +91,11 @@ SPECS: tuple[ParameterSpec, ...] = (
     _f("electrodes.coverage", 1.0, "1",
        "fraction of the rim circumference covered by electrodes (scales the electrostatic "
        "terms; 1 = full rim, as in the paper)", 0.0, 1.0, lo_ex=True, group="tuning"),
+    ParameterSpec("electrostatics.model", "str", "exact", "",
+                  "'exact': the co-energy integrated exactly over the rim and the exact 0/1 "
+                  "meander harmonics; 'quartic': the paper's 4th-order co-energy and "
+                  "first-harmonic meander (for comparing with the paper's figures)",
+                  choices=("exact", "quartic"), group="tuning"),
     # --- excitation -----------------------------------------------------------------------
     _f("excitation.dc_voltage", 10.0, "V", "DC voltage W on every electrode group", 0.0, 200.0,
        group="tuning"),

@@ -95,8 +95,8 @@ class ResonatorConfig:
     """Everything the resonator stage needs, grouped by cost of a change.
 
     ``geometry``, ``material`` and ``mode_number`` define the eigenproblem (expensive);
-    ``quality_factor``, ``electrode_coverage``, ``excitation`` and ``defects`` only change the
-    modal coefficients (cheap).
+    ``quality_factor``, ``electrode_coverage``, ``excitation``, ``defects`` and
+    ``electrostatics_model`` only change the modal coefficients (cheap).
     """
 
     geometry: Geometry = Geometry()
@@ -106,11 +106,13 @@ class ResonatorConfig:
     electrode_coverage: float = 1.0
     excitation: Excitation = Excitation()
     defects: Defects = Defects()
+    electrostatics_model: str = "exact"
 
     def __post_init__(self) -> None:
         for attr, name in (("mode_number", "resonator.mode_number"),
                            ("quality_factor", "resonator.quality_factor"),
-                           ("electrode_coverage", "electrodes.coverage")):
+                           ("electrode_coverage", "electrodes.coverage"),
+                           ("electrostatics_model", "electrostatics.model")):
             object.__setattr__(self, attr, validate_value(SPECS_BY_NAME[name],
                                                           getattr(self, attr)))
 
@@ -127,7 +129,8 @@ class ResonatorConfig:
                    mode_number=p["resonator.mode_number"],
                    quality_factor=p["resonator.quality_factor"],
                    electrode_coverage=p["electrodes.coverage"],
-                   excitation=group("excitation", Excitation), defects=group("defects", Defects))
+                   excitation=group("excitation", Excitation), defects=group("defects", Defects),
+                   electrostatics_model=p["electrostatics.model"])
 
     def structure_key(self) -> tuple:
         """What the eigenproblem depends on (a change of it re-solves the modes)."""

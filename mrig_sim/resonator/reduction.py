@@ -276,6 +276,26 @@ def isotropic_cubic(quartic: np.ndarray) -> float:
     return float(1.5 * (q[0] + q[4]) + 0.5 * q[2])
 
 
+def exact_meander_harmonics(dc_voltage: float, ac_voltage: float,
+                            count: int = 4) -> tuple[tuple[float, float, float],
+                                                     tuple[float, ...]]:
+    """V^2 of the 0/1 meander without truncation: ((P0, P1, 0), (P3, P5, ...)) [V^2].
+
+    V = W + dW M(t), M in {0, 1} (duty 1/2) has M^2 = M, so V^2 = W^2 + (2 W dW + dW^2) M(t)
+    exactly, and M = 1/2 + (2/pi) sum_{k odd} sin(k Lambda t)/k.  Hence
+    ``P0 = W^2 + W dW + dW^2/2``, ``P_k = (2/pi)(2 W dW + dW^2)/k`` for sin(k Lambda t),
+    k = 1, 3, 5, ..., and no cos(2 Lambda t) term.  Returns the first ``count`` odd harmonics:
+    P1 in the triple, P3, P5, P7 separately (harmonics above 7 Lambda are non-resonant for
+    every term of the slow flow at first order and are dropped; docs/model.md section 3.3).
+    """
+    w, dw = dc_voltage, ac_voltage
+    amp = 2.0 * w * dw + dw * dw
+    p0 = w * w + 0.5 * amp
+    p1 = 2.0 * amp / math.pi
+    higher = tuple(p1 / k for k in range(3, 2 * count, 2))
+    return (p0, p1, 0.0), higher
+
+
 @dataclass(frozen=True)
 class ModalCoefficients:
     """Every coefficient of the dimensionless modal equations for one configuration.
@@ -303,6 +323,10 @@ class ModalCoefficients:
         damping_mismatch, damping_angle: delta and the physical angle of the more strongly
             damped axis (see :func:`damping_matrix`).
         gap_amplitude, gap_angle: g and phi_g of the gap harmonic.
+        electrostatics_model: ``exact`` (co-energy integrated exactly over the rim, first
+            order in g; exact meander) or ``quartic`` (the paper's truncation).
+        meander_harmonics: (P3, P5, P7) [V^2] of sin(3 Lambda t), sin(5 Lambda t), ...
+            (exact meander only; empty for the paper's first-harmonic expansion).
     """
 
     omega: float
@@ -320,6 +344,8 @@ class ModalCoefficients:
     damping_angle: float = 0.0
     gap_amplitude: float = 0.0
     gap_angle: float = 0.0
+    electrostatics_model: str = "quartic"
+    meander_harmonics: tuple[float, ...] = ()
 
     @property
     def mass_inverse(self) -> np.ndarray:
@@ -333,8 +359,15 @@ class ModalCoefficients:
 
     @property
     def electrostatic_forms(self) -> tuple[np.ndarray, np.ndarray]:
-        """(E2, P_e coefficients) of the electrostatic co-energy with the gap harmonic."""
-        return electrostatic_forms(self.mode_number, self.gap_amplitude, self.gap_angle)
+        """(E2, P_e coefficients) of the electrostatic co-energy with the gap harmonic.
+
+        ``exact``: E2 is the Hessian at rest of the exact co-energy (first order in g) and
+        P_e the fourth-order part (used for the reported A8e only: the exact force replaces
+        it in the equations)."""
+        e2, pe = electrostatic_forms(self.mode_number, self.gap_amplitude, self.gap_angle)
+        if self.electrostatics_model == "exact":
+            e2 = exact_hessian_at_rest(self.gap_amplitude, self.gap_angle)
+        return e2, pe
 
     @property
     def static_softening(self) -> float:
@@ -421,6 +454,13 @@ class ModalCoefficients:
         }
 
 
+def exact_hessian_at_rest(gap_amplitude: float, gap_angle: float) -> np.ndarray:
+    """E2 of the exact model: Hessian at q = 0 of the exact co-energy, first order in g:
+    ``Phi = |q|^2/2 - (3/4) g [(C^2 - S^2) cos phi_g - 2 C S sin phi_g] + O(|q|^4)``."""
+    gc, gs = gap_amplitude * math.cos(gap_angle), gap_amplitude * math.sin(gap_angle)
+    return np.eye(2) - 1.5 * np.array([[gc, -gs], [-gs, -gc]])
+
+
 def tongue_center_detuning(mass: np.ndarray, stiffness: np.ndarray,
                            softening: float | np.ndarray) -> float:
     """sigma1 that puts the pump at twice the mean electrostatically softened frequency.
@@ -436,18 +476,27 @@ def tongue_center_detuning(mass: np.ndarray, stiffness: np.ndarray,
 
 
 def modal_coefficients(basis: ReducedBasis, quality_factor: float, excitation: Excitation,
-                       defects: Defects, electrode_coverage: float = 1.0) -> ModalCoefficients:
+                       defects: Defects, electrode_coverage: float = 1.0,
+                       electrostatics_model: str = "exact") -> ModalCoefficients:
     """Combine a :class:`ReducedBasis` with Q, voltages and defects (no quadrature: cheap)."""
+    if electrostatics_model not in ("exact", "quartic"):
+        raise ValueError(f"electrostatics.model must be 'exact' or 'quartic', got "
+                         f"{electrostatics_model!r}")
     dr, pr = defects.density_amplitude, defects.density_angle
     de, pe = defects.stiffness_amplitude, defects.stiffness_angle
     mass = basis.mass.value(dr, pr)
     stiffness = basis.stiffness.value(de, pe)
     quartic = basis.quartic.value(de, pe)
     gyro = basis.gyroscopic.value(dr, pr)
-    volt2 = meander_voltage_harmonics(excitation.dc_voltage, excitation.ac_voltage)
+    higher: tuple[float, ...] = ()
+    if electrostatics_model == "exact":
+        volt2, higher = exact_meander_harmonics(excitation.dc_voltage, excitation.ac_voltage)
+        e2 = exact_hessian_at_rest(defects.gap_amplitude, defects.gap_angle)
+    else:
+        volt2 = meander_voltage_harmonics(excitation.dc_voltage, excitation.ac_voltage)
+        e2 = electrostatic_forms(basis.mode_number, defects.gap_amplitude, defects.gap_angle)[0]
     e = basis.electrostatic_per_volt2 * electrode_coverage
     if excitation.detuning_mode == "tongue_center":
-        e2 = electrostatic_forms(basis.mode_number, defects.gap_amplitude, defects.gap_angle)[0]
         detuning = tongue_center_detuning(mass, stiffness, e * volt2[0] * e2)
     else:
         detuning = excitation.detuning
@@ -457,7 +506,8 @@ def modal_coefficients(basis: ReducedBasis, quality_factor: float, excitation: E
         eta=float(0.5 * gyro[0, 1]), electrostatic=e, voltage_squared=volt2, quartic=quartic,
         detuning=detuning, damping_mismatch=defects.damping_mismatch,
         damping_angle=defects.damping_angle, gap_amplitude=defects.gap_amplitude,
-        gap_angle=defects.gap_angle)
+        gap_angle=defects.gap_angle, electrostatics_model=electrostatics_model,
+        meander_harmonics=higher)
 
 
 def coefficients_for(config: ResonatorConfig,
@@ -467,4 +517,5 @@ def coefficients_for(config: ResonatorConfig,
             config.geometry, config.material, config.mode_number):
         basis = reduce_structure(config.geometry, config.material, config.mode_number)
     return basis, modal_coefficients(basis, config.quality_factor, config.excitation,
-                                     config.defects, config.electrode_coverage)
+                                     config.defects, config.electrode_coverage,
+                                     config.electrostatics_model)
