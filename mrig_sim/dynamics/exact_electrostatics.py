@@ -51,45 +51,65 @@ def gap_gradient(c: float, s: float, gc: float, gs: float) -> tuple[float, float
     return fc, fs
 
 
+#: layout of the packed coefficient vector of :func:`exact_flow_rhs`
+_LIN, _COR, _CUB = 0, 16, 32                  # 4x4, 4x4, 4x20 (row-major)
+_MINV, _E2, _GAP = 112, 116, 120             # 2x2, 2x2, 2
+_NPSI = 122                                  # number of psi points, then cos, sin, weight
+_PSI = 123
+#: the 20 cubic monomials x_i x_j x_k, i <= j <= k (same order as slow_flow.MONOMIALS)
+_MONO = np.array([(i, j, k) for i in range(4) for j in range(i, 4) for k in range(j, 4)],
+                 dtype=np.int64)
+
+
+def pack_coefficients(lin: np.ndarray, cor: np.ndarray, cub: np.ndarray, minv: np.ndarray,
+                      e2: np.ndarray, gap: np.ndarray, cos_psi: np.ndarray,
+                      sin_psi: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """One contiguous float64 vector with every coefficient of :func:`exact_flow_rhs`."""
+    return np.ascontiguousarray(np.concatenate([
+        np.ravel(lin), np.ravel(cor), np.ravel(cub), np.ravel(minv), np.ravel(e2),
+        np.ravel(gap), [float(len(cos_psi))], cos_psi, sin_psi, weight]), dtype=np.float64)
+
+
 @numba.njit(cache=True, fastmath=False)
 def exact_flow_rhs(x0: float, x1: float, x2: float, x3: float, rate: float,
-                   lin: np.ndarray, cor: np.ndarray, cub: np.ndarray, mono: np.ndarray,
-                   cos_psi: np.ndarray, sin_psi: np.ndarray, weight: np.ndarray,
-                   minv: np.ndarray, e2: np.ndarray, gap: np.ndarray
-                   ) -> tuple[float, float, float, float]:
+                   coef: np.ndarray) -> tuple[float, float, float, float]:
     """dx/dt [1/s] of the slow flow with the exact electrostatic force (see module doc).
 
-    ``lin``/``cor``/``cub``: the polynomial part (omega L0, L1, omega N on ``mono``);
-    ``weight[i] = omega e V^2(psi_i) / (N nu)``; ``minv`` M^-1; ``e2`` the linear part already
-    in ``lin``; ``gap`` = (g cos phi_g, g sin phi_g).
+    ``coef`` (:func:`pack_coefficients`): the polynomial part (omega L0, L1, omega N on the
+    20 monomials), M^-1, the linear part E2 already in L0, (g cos phi_g, g sin phi_g), and
+    the psi grid with ``weight[i] = omega e V^2(psi_i) / (N nu)``.
     """
     x = (x0, x1, x2, x3)
     out = [0.0, 0.0, 0.0, 0.0]
     for r in range(4):
         acc = 0.0
         for k in range(4):
-            acc += (lin[r, k] + rate * cor[r, k]) * x[k]
+            acc += (coef[_LIN + 4 * r + k] + rate * coef[_COR + 4 * r + k]) * x[k]
         out[r] = acc
-    for j in range(mono.shape[0]):
-        p = x[mono[j, 0]] * x[mono[j, 1]] * x[mono[j, 2]]
-        for r in range(4):
-            out[r] += cub[r, j] * p
-    gc, gs = gap[0], gap[1]
-    for i in range(cos_psi.shape[0]):
-        cp, sp = cos_psi[i], sin_psi[i]
+    for j in range(20):
+        p = x[_MONO[j, 0]] * x[_MONO[j, 1]] * x[_MONO[j, 2]]
+        if p != 0.0:
+            for r in range(4):
+                out[r] += coef[_CUB + 20 * r + j] * p
+    m00, m01, m10, m11 = coef[_MINV], coef[_MINV + 1], coef[_MINV + 2], coef[_MINV + 3]
+    e00, e01, e10, e11 = coef[_E2], coef[_E2 + 1], coef[_E2 + 2], coef[_E2 + 3]
+    gc, gs = coef[_GAP], coef[_GAP + 1]
+    npsi = int(coef[_NPSI])
+    a0 = a1 = a2 = a3 = 0.0
+    for i in range(npsi):
+        cp, sp, w = coef[_PSI + i], coef[_PSI + npsi + i], coef[_PSI + 2 * npsi + i]
         c = x0 * cp + x1 * sp
         s = x2 * cp + x3 * sp
         fc, fs = gap_gradient(c, s, gc, gs)
-        fc -= e2[0, 0] * c + e2[0, 1] * s
-        fs -= e2[1, 0] * c + e2[1, 1] * s
-        w = weight[i]
-        gcc = w * (minv[0, 0] * fc + minv[0, 1] * fs)
-        gss = w * (minv[1, 0] * fc + minv[1, 1] * fs)
-        out[0] -= gcc * sp
-        out[1] += gcc * cp
-        out[2] -= gss * sp
-        out[3] += gss * cp
-    return out[0], out[1], out[2], out[3]
+        fc -= e00 * c + e01 * s
+        fs -= e10 * c + e11 * s
+        gcc = w * (m00 * fc + m01 * fs)
+        gss = w * (m10 * fc + m11 * fs)
+        a0 -= gcc * sp
+        a1 += gcc * cp
+        a2 -= gss * sp
+        a3 += gss * cp
+    return out[0] + a0, out[1] + a1, out[2] + a2, out[3] + a3
 
 
 def psi_grid(points: int = PSI_POINTS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

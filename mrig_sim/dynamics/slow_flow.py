@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .exact_electrostatics import PSI_POINTS, exact_flow_rhs, psi_grid
+from .exact_electrostatics import PSI_POINTS, exact_flow_rhs, pack_coefficients, psi_grid
 from .system import J, ModalSystem
 
 PHASE_POINTS = 32
@@ -37,8 +37,6 @@ MONOMIALS = tuple(itertools.combinations_with_replacement(range(4), 3))
 _MI = np.array([m[0] for m in MONOMIALS])
 _MJ = np.array([m[1] for m in MONOMIALS])
 _MK = np.array([m[2] for m in MONOMIALS])
-#: MONOMIALS as an int array (20, 3) for the compiled kernel
-MONOMIAL_INDEX = np.array(MONOMIALS, dtype=np.int64)
 
 
 @dataclass(frozen=True)
@@ -130,12 +128,14 @@ class SlowFlow:
             out[np.abs(out) <= 1e-11 * max(float(np.max(np.abs(out))), 1e-300)] = 0.0
             return np.ascontiguousarray(out)
 
-        args = (cleaned(self.linear), cleaned(self.coriolis),
-                cleaned(self.cubic), MONOMIAL_INDEX, ex.cos_psi, ex.sin_psi,
-                ex.weight, cleaned(ex.mass_inverse), cleaned(ex.hessian), ex.gap)
+        coef = pack_coefficients(cleaned(self.linear), cleaned(self.coriolis),
+                                 cleaned(self.cubic), cleaned(ex.mass_inverse),
+                                 cleaned(ex.hessian), ex.gap, ex.cos_psi, ex.sin_psi,
+                                 ex.weight)
+        kernel = exact_flow_rhs
 
         def rhs(x0: float, x1: float, x2: float, x3: float, rate: float):
-            return exact_flow_rhs(x0, x1, x2, x3, rate, *args)
+            return kernel(x0, x1, x2, x3, rate, coef)
 
         return rhs
 
