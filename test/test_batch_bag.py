@@ -98,7 +98,9 @@ def test_stamps_counts_and_content(batch):
     assert all(m.header.frame_id == "imu_link" for m in imu)
     assert all(m.linear_acceleration_covariance[0] == -1.0 for m in imu)
     yaw = np.unwrap([2 * math.atan2(m.orientation.z, m.orientation.w) for m in imu])
-    assert yaw[-1] == pytest.approx(1.5 * 0.4 - 2.0 * 0.4, abs=1e-9)
+    # ideal disk: the estimate follows the true angle up to the transients of the orbit after
+    # the two rate steps and RK4 error (2.6e-9 rad with exact electrostatics)
+    assert yaw[-1] == pytest.approx(1.5 * 0.4 - 2.0 * 0.4, abs=1e-8)
     assert batch.final_true_angle == pytest.approx(-0.2, abs=1e-12)
     assert batch.messages == sum(len(v) for v in msgs.values())
 

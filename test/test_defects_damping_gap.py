@@ -111,3 +111,23 @@ def test_gap_defect_full_ode(table1_basis):
     assert np.max(np.abs(full["r"] - avg["r"])) < 3 * eps * 0.2
     assert np.max(np.abs(full["q"] - avg["q"])) < 3 * eps * 0.2
     assert np.max(np.abs(full["theta"] - avg["theta"])) < 5e-3
+
+
+def test_coefficients_json_frequency_split_counts_the_gap(capsys):
+    # a pure gap defect: no mechanical split, an electrostatic one of (1/2) omega e P0 3 g
+    # (first order; both models agree to O(g)), reported by coefficients --json
+    import json
+
+    from mrig_sim.cli.main import main
+
+    g = 1e-4
+    assert main(["coefficients", "--json", "--set", f"defects.gap_amplitude={g}"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    e, p0 = s["coefficients"]["electrostatic_per_volt2"], s["voltage_squared_V2"]["P0"]
+    expected = 0.5 * s["omega_rad_s"] * e * p0 * 3 * g / (2 * math.pi)
+    assert s["mechanical_frequency_split_hz"] == pytest.approx(0.0, abs=1e-6)
+    assert s["frequency_split_hz"] == pytest.approx(expected, rel=2e-3)
+    assert main(["coefficients", "--json", "--set", "defects.density_amplitude=3e-7"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["frequency_split_hz"] == pytest.approx(d["mechanical_frequency_split_hz"],
+                                                    rel=1e-3)

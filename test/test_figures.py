@@ -21,8 +21,9 @@ from mrig_sim.params import ParameterSet
 
 
 def _p0_p1(w: float, dw: float) -> tuple[float, float]:
-    """Mean and first harmonic of V^2 for V = W + dW M(t), M = 1/2 + (2/pi) sin (first harmonic)."""
-    p0 = w * w + w * dw + dw * dw / 4.0 + 2.0 * dw * dw / math.pi ** 2
+    """Mean and first harmonic of V^2 for V = W + dW M(t), M the 0/1 square wave (the default
+    exact meander: V^2 = W^2 + (2 W dW + dW^2) M, M = 1/2 + (2/pi) sin + ...)."""
+    p0 = w * w + w * dw + dw * dw / 2.0
     p1 = 4.0 * w * dw / math.pi + 2.0 * dw * dw / math.pi
     return p0, p1
 

@@ -45,7 +45,8 @@ def test_contact_error_no_nan_and_reset(tmp_path):
         probe = run.probe
         level, _, _ = probe.wait_diagnostics(lambda lv, m, kv: lv == "OK", 10.0)
         assert level == "OK"
-        res = probe.set({"excitation.ac_voltage": 12.0})
+        # exact electrostatics: bounded orbits up to dW ~ 20 V; 30 V drives the rim to the gap
+        res = probe.set({"excitation.ac_voltage": 30.0})
         assert res[0].successful, res[0].reason
         level, message, kv = probe.wait_diagnostics(lambda lv, m, kv: lv == "ERROR", 5.0)
         assert level == "ERROR" and "contact" in message and kv["status"] == "contact"

@@ -59,7 +59,7 @@ from mrig_sim.dynamics.orbital import (
 )
 from mrig_sim.dynamics.stepper import SlowFlowStepper
 from mrig_sim.params import ParameterSet
-from mrig_sim.resonator.reduction import ModalCoefficients, meander_voltage_harmonics
+from mrig_sim.resonator.reduction import ModalCoefficients
 
 #: figure numbers this module reproduces
 FIGURES = (17, 18, 20, 21, 22, 23)
@@ -156,7 +156,7 @@ def pump_frequency_hz(coeffs: ModalCoefficients, detuning: float | np.ndarray) -
 
 
 def _with(coeffs: ModalCoefficients, dc: float, ac: float, detuning: float) -> ModalCoefficients:
-    return replace(coeffs, voltage_squared=meander_voltage_harmonics(dc, ac), detuning=detuning)
+    return replace(coeffs.with_voltages(dc, ac), detuning=detuning)
 
 
 def tongue_margin_at(coeffs: ModalCoefficients, dc: float, ac: float, detuning: float) -> float:
@@ -166,7 +166,7 @@ def tongue_margin_at(coeffs: ModalCoefficients, dc: float, ac: float, detuning: 
 
 def tongue_center(coeffs: ModalCoefficients, dc: float, ac: float) -> float:
     """sigma1 at the tongue centre (delta = 0): 2 sqrt(1 - e P0) - 2."""
-    p0 = meander_voltage_harmonics(dc, ac)[0]
+    p0 = coeffs.with_voltages(dc, ac).voltage_squared[0]
     return 2.0 * math.sqrt(1.0 - coeffs.electrostatic * p0) - 2.0
 
 
@@ -179,7 +179,7 @@ def tongue_edges(coeffs: ModalCoefficients, dc: float, ac: float) -> tuple[float
 
     if margin(center) <= 0.0:
         return math.nan, math.nan
-    span = 2.0 * coeffs.electrostatic * meander_voltage_harmonics(dc, ac)[1] + 1e-9
+    span = 2.0 * coeffs.electrostatic * coeffs.with_voltages(dc, ac).voltage_squared[1] + 1e-9
     lo, hi = center - span, center + span
     while margin(lo) > 0.0:
         lo -= span
@@ -223,9 +223,9 @@ def frf_branches(coeffs: ModalCoefficients, dc: float, ac: float, coarse: int,
     amplitude.  A branch ending next to a tongue edge is closed with the edge point (amplitude
     0, where it bifurcates from rest).
     """
-    c = replace(coeffs, voltage_squared=meander_voltage_harmonics(dc, ac))
+    c = coeffs.with_voltages(dc, ac)
     center = tongue_center(coeffs, dc, ac)
-    width = coeffs.electrostatic * meander_voltage_harmonics(dc, ac)[1]
+    width = coeffs.electrostatic * coeffs.with_voltages(dc, ac).voltage_squared[1]
     lo, hi = center - 40.0 * width - 3.0 * abs(center), center + 2.0 * width
     grid = np.linspace(lo, hi, coarse)
     found = sorted({p.detuning for p in analytic.frequency_response(c, grid)})
@@ -714,7 +714,7 @@ def draw_17(ctx: Context, results: dict, path: Path) -> dict:
         "electrostatic_per_V2": e, "damping_1_over_Q": c.damping,
         "at": {"dc_voltage_V": dc, "ac_voltage_V": ac},
         "tongue_center_detuning": center,
-        "tongue_center_minus_eP0": -e * meander_voltage_harmonics(dc, ac)[0],
+        "tongue_center_minus_eP0": -e * c.with_voltages(dc, ac).voltage_squared[0],
         "tongue_center_hz": float(pump_frequency_hz(c, center)),
         "tongue_edges_detuning": [lo, hi],
         "tongue_edges_hz": [float(pump_frequency_hz(c, lo)), float(pump_frequency_hz(c, hi))],

@@ -142,6 +142,13 @@ def coefficients_summary(params: ParameterSet) -> dict:
         "frequency_hz": f_mech,
         "voltage_squared_V2": dict(zip(("P0", "P1", "P2"), coeffs.voltage_squared, strict=True)),
         "static_frequency_shift_hz": float(np.mean(soft) - np.mean(mech)) / (2 * math.pi),
+        # the working pair at the operating point: mass and stiffness defects plus the static
+        # electrostatic stiffness e P0 E2 (voltages, gap harmonic); ``modes`` reports the
+        # mechanical pair only (no voltages)
+        "frequencies_hz": [f / (2 * math.pi) for f in soft],
+        "frequency_split_hz": float(soft[1] - soft[0]) / (2 * math.pi),
+        "mechanical_frequency_split_hz": float(mech[1] - mech[0]) / (2 * math.pi),
+        "electrostatics_model": coeffs.electrostatics_model,
         "pump_frequency_hz": (2.0 + coeffs.detuning) * f_mech,
         "detuning_mode": config.excitation.detuning_mode,
     }
@@ -157,6 +164,8 @@ def cmd_coefficients(args: argparse.Namespace) -> int:
         label = PAPER_LABELS.get(name, "")
         print(f"  {name:<24} {value:+.6e}  {label}")
     print(f"static electrostatic frequency shift  {s['static_frequency_shift_hz']:+.3f} Hz")
+    print(f"frequency split at the operating point {s['frequency_split_hz']:.6g} Hz "
+          f"(mechanical {s['mechanical_frequency_split_hz']:.6g} Hz)")
     print(f"pump frequency Lambda/2pi             {s['pump_frequency_hz'] / 1e6:.6f} MHz "
           f"({s['detuning_mode']})")
     return 0

@@ -18,7 +18,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.optimize import brentq
 
-from mrig_sim.resonator.reduction import ModalCoefficients, meander_voltage_harmonics
+from mrig_sim.resonator.reduction import ModalCoefficients
 
 from .slow_flow import MONOMIALS as _MONOS
 from .slow_flow import SlowFlow
@@ -59,7 +59,7 @@ def tongue_margin(coeffs: ModalCoefficients) -> float:
 
 def _with_voltages(coeffs: ModalCoefficients, dc: float, ac: float,
                    detuning: float) -> ModalCoefficients:
-    return replace(coeffs, voltage_squared=meander_voltage_harmonics(dc, ac), detuning=detuning)
+    return replace(coeffs.with_voltages(dc, ac), detuning=detuning)
 
 
 def transition_ac_voltage(coeffs: ModalCoefficients, dc_voltage: float, detuning: float,
@@ -88,7 +88,7 @@ def starting_ac_voltage(coeffs: ModalCoefficients, dc_voltage: float) -> float:
     e, q_inv = coeffs.electrostatic, coeffs.damping
 
     def margin(ac: float) -> float:
-        p0, p1, _ = meander_voltage_harmonics(dc_voltage, ac)
+        p0, p1, _ = coeffs.with_voltages(dc_voltage, ac).voltage_squared
         sigma = 2.0 * math.sqrt(1.0 - e * p0) - 2.0
         nu = 1.0 + 0.5 * sigma
         return e * p1 / (4.0 * nu) - 0.5 * q_inv

@@ -106,6 +106,15 @@ class SlowFlow:
                 gap=np.array(system.gap, dtype=float)))
         return flow
 
+    def __getstate__(self) -> dict:
+        """Pickle without the compiled kernel (a closure; rebuilt on demand)."""
+        state = dict(self.__dict__)
+        state.pop("_kernel", None)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+
     def kernel(self):
         """Cached :meth:`_build_kernel`."""
         if "_kernel" not in self.__dict__:
@@ -137,6 +146,8 @@ class SlowFlow:
         def rhs(x0: float, x1: float, x2: float, x3: float, rate: float):
             return kernel(x0, x1, x2, x3, rate, coef)
 
+        rhs(0.0, 0.0, 0.0, 0.0, 0.0)    # load the compiled kernel now (first call per process
+        #                                 ~0.3 s: at model build, not in the first node step)
         return rhs
 
     def rhs(self, x: np.ndarray, rate: float) -> np.ndarray:

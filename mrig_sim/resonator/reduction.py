@@ -28,7 +28,7 @@ defects, voltages and Q without any quadrature (cheap enough to run between two 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -296,6 +296,14 @@ def exact_meander_harmonics(dc_voltage: float, ac_voltage: float,
     return (p0, p1, 0.0), higher
 
 
+def voltage_harmonics(model: str, dc_voltage: float,
+                      ac_voltage: float) -> tuple[tuple[float, float, float], tuple[float, ...]]:
+    """((P0, P1, P2), higher harmonics) of V^2 for ``electrostatics.model`` [V^2]."""
+    if model == "exact":
+        return exact_meander_harmonics(dc_voltage, ac_voltage)
+    return meander_voltage_harmonics(dc_voltage, ac_voltage), ()
+
+
 @dataclass(frozen=True)
 class ModalCoefficients:
     """Every coefficient of the dimensionless modal equations for one configuration.
@@ -346,6 +354,12 @@ class ModalCoefficients:
     gap_angle: float = 0.0
     electrostatics_model: str = "quartic"
     meander_harmonics: tuple[float, ...] = ()
+
+    def with_voltages(self, dc_voltage: float, ac_voltage: float) -> ModalCoefficients:
+        """The same coefficients for other voltages (meander of this electrostatics model;
+        the detuning is kept)."""
+        volt2, higher = voltage_harmonics(self.electrostatics_model, dc_voltage, ac_voltage)
+        return replace(self, voltage_squared=volt2, meander_harmonics=higher)
 
     @property
     def mass_inverse(self) -> np.ndarray:
