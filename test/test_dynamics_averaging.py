@@ -106,3 +106,41 @@ def test_defective_disk(table1_basis, defects):
     assert np.max(np.abs(full["r"] - avg["r"])) < 3 * eps * 0.2
     assert np.max(np.abs(full["q"] - avg["q"])) < 3 * eps * 0.2
     assert np.max(np.abs(full["theta"] - avg["theta"])) < 5e-3
+
+
+def test_pumped_defective_disk_on_rotating_base(table1_basis):
+    # issue 8 item 9: pump + defects (density, damping mismatch, gap) + rotation, from the
+    # pumped limit cycle.  Q = 2000, e P1 = 4e-3 (epsilon ~ 4e-3); the defects drift the
+    # pattern at F ~ 1e-3 per tau, the base rate is ~2x lock-in: over 4000 tau the pattern
+    # turns by ~8 rad, unevenly (Adler).  Averaged and full ODE agree on the pattern angle to
+    # a few epsilon of the turned angle and on the mean rate over whole half-turns to O(eps).
+    from mrig_sim.dynamics.orbital import whole_turn_mean_rate
+    from mrig_sim.dynamics.precession import (
+        ideal_coefficients,
+        predict_precession,
+        pumped_standing_wave,
+    )
+
+    base = modal_coefficients(table1_basis, 2000.0, Excitation(10.0, 4.0), Defects())
+    scale = 4e-3 / (base.electrostatic * base.voltage_squared[1])
+    defects = Defects(density_amplitude=2e-3, density_angle=0.4, damping_mismatch=0.3,
+                      damping_angle=0.2, gap_amplitude=5e-3, gap_angle=-1.0)
+    coeffs = scaled(table1_basis, damping=5e-4, electro_scale=scale, dc=10.0, ac=4.0,
+                    defects=defects)
+    pred = predict_precession(table1_basis, coeffs)
+    ideal = SlowFlow.from_system(ModalSystem.from_coefficients(
+        ideal_coefficients(table1_basis, coeffs)))
+    x0 = pumped_standing_wave(ideal)
+    rate_hat = 2.0 * pred.lock_in_rate / coeffs.omega
+    tau_end = 4000.0
+    avg, full, _ = compare(coeffs, x0, rate_hat, tau_end, samples=201)
+    taus = np.linspace(0.0, tau_end, 201)
+    turned = abs(full["theta"][-1] - full["theta"][0])
+    assert turned > 5.0
+    eps = 4e-3
+    assert np.max(np.abs(full["theta"] - avg["theta"])) < eps * turned
+    assert np.max(np.abs(full["r"] - avg["r"])) < 3 * eps * pred.cycle_amplitude
+    m_full, k_full = whole_turn_mean_rate(taus[50:], full["theta"][50:])
+    m_avg, k_avg = whole_turn_mean_rate(taus[50:], avg["theta"][50:])
+    assert k_full == k_avg >= 1
+    assert m_full == pytest.approx(m_avg, rel=eps)

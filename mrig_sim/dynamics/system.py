@@ -110,7 +110,11 @@ class ModalSystem:
         Scalar arithmetic (this is called ~40 times per fast period by solve_ivp).
         """
         c, s, dc, ds = (float(v) for v in y)
-        volt2 = float(self.voltage_squared_at(self.nu * tau))
+        psi = self.nu * tau
+        p0, p1, p2 = self.voltage_squared
+        volt2 = p0 + p1 * math.sin(2.0 * psi) + p2 * math.cos(4.0 * psi)
+        for j, pk in enumerate(self.meander_harmonics):
+            volt2 += pk * math.sin(2.0 * (2 * j + 3) * psi)
         g = self._geometric_monomials
         el = -self.electrostatic * volt2
         c3, c2s, cs2, s3 = c * c * c, c * c * s, c * s * s, s * s * s

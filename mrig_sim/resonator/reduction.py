@@ -33,6 +33,16 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .eigen import ModeShape, solve_modes
+from .electrostatics import (  # noqa: F401 - re-exported (public names of this module before)
+    GAP_PHI_POINTS_PER_N,
+    damping_matrix,
+    electrostatic_forms,
+    exact_hessian_at_rest,
+    exact_meander_harmonics,
+    isotropic_cubic,
+    meander_voltage_harmonics,
+    voltage_harmonics,
+)
 from .parameters import Defects, Excitation, Geometry, Material, ResonatorConfig
 
 EPSILON_0 = 8.8541878128e-12  # vacuum permittivity [F/m]
@@ -209,101 +219,6 @@ def reduce_structure(geometry: Geometry, material: Material, mode_number: int,
     )
 
 
-def meander_voltage_harmonics(dc_voltage: float, ac_voltage: float) -> tuple[float, float, float]:
-    """(P0, P1, P2) of V^2 = P0 + P1 sin(Lambda t) + P2 cos(2 Lambda t)  [V^2] (eq. 2.8).
-
-    V = W + dW M(t) with the meander's first harmonic M = 1/2 + (2/pi) sin(Lambda t).
-    """
-    w, dw = dc_voltage, ac_voltage
-    p0 = w * w + w * dw + dw * dw / 4.0 + 2.0 * dw * dw / math.pi ** 2
-    p1 = 4.0 * w * dw / math.pi + 2.0 * dw * dw / math.pi
-    p2 = -2.0 * dw * dw / math.pi ** 2
-    return p0, p1, p2
-
-
-#: phi points per unit mode number for the gap-weighted electrostatic integrals
-GAP_PHI_POINTS_PER_N = 256
-
-
-def electrostatic_forms(mode_number: int, gap_amplitude: float = 0.0,
-                        gap_angle: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """Quadratic (2x2) and quartic (5) forms of the quartic electrostatic co-energy per e V^2.
-
-    With the gap ``d(phi) = d D(phi)``, ``D = 1 + g cos(2 n phi + phi_g)`` and the rim
-    displacement ``d x``, ``x = C cos n phi + S sin n phi``, the co-energy per unit e V^2
-    (docs/model.md section 3.3) is ``Phi(q) = (1/2 pi) int dphi / (D - x)``, expanded to
-    fourth order in x: ``Phi = sum_k (1/2 pi) int x^k D^-(k+1) dphi``.  The odd powers vanish
-    (their harmonics are odd multiples of n), so ``Phi = q^T E2 q / 2 + P_e(q)``.  Returns
-    ``E2`` (identity for a uniform gap) and the coefficients of ``P_e`` on (C^4, C^3 S,
-    C^2 S^2, C S^3, S^4) ((3/8, 0, 3/4, 0, 3/8) for a uniform gap, i.e. grad P_e =
-    (3/2)|q|^2 q).  The phi integrals are trapezoidal sums on 256 n points: exact for the
-    trigonometric part, and D^-k's harmonics of order j (2n) decay as (g/(1+sqrt(1-g^2)))^j,
-    below 1e-9 at j = 64 for the largest g = 0.5.
-    """
-    n = int(mode_number)
-    count = GAP_PHI_POINTS_PER_N * n
-    phi = 2.0 * math.pi * np.arange(count) / count
-    gap = 1.0 + gap_amplitude * np.cos(2 * n * phi + gap_angle)
-    c, s = np.cos(n * phi), np.sin(n * phi)
-    w2, w4 = gap ** -3, gap ** -5
-    quad = 2.0 * np.array([[np.mean(c * c * w2), np.mean(c * s * w2)],
-                           [np.mean(c * s * w2), np.mean(s * s * w2)]])
-    quart = np.array([np.mean(c ** 4 * w4), 4.0 * np.mean(c ** 3 * s * w4),
-                      6.0 * np.mean(c * c * s * s * w4), 4.0 * np.mean(c * s ** 3 * w4),
-                      np.mean(s ** 4 * w4)])
-    return quad, quart
-
-
-def damping_matrix(quality_factor: float, mismatch: float = 0.0, axis_angle: float = 0.0,
-                   mode_number: int = 3) -> np.ndarray:
-    """Dimensionless modal damping matrix (2x2): (1/Q) [I + (delta/2) R(2 n phi_d)].
-
-    ``R(b) = [[cos b, sin b], [sin b, -cos b]]`` has the eigenvector (cos n phi_d,
-    sin n phi_d) -- the standing wave with its antinode at the physical angle ``phi_d`` --
-    with eigenvalue +1: that axis has damping 1/Q (1 + delta/2), the one at phi_d + pi/(2n)
-    1/Q (1 - delta/2).
-    """
-    b = 2.0 * mode_number * axis_angle
-    rot = np.array([[math.cos(b), math.sin(b)], [math.sin(b), -math.cos(b)]])
-    return (np.eye(2) + 0.5 * mismatch * rot) / quality_factor
-
-
-def isotropic_cubic(quartic: np.ndarray) -> float:
-    """Cubic force coefficient of the rotation average of a quartic form on (C^4 .. S^4):
-    C^4 and S^4 average to (3/8)(C^2+S^2)^2, C^2 S^2 to (1/8)(C^2+S^2)^2, so the average is
-    beta |q|^4 with 4 beta = (3/2)(c40 + c04) + (1/2) c22."""
-    q = quartic
-    return float(1.5 * (q[0] + q[4]) + 0.5 * q[2])
-
-
-def exact_meander_harmonics(dc_voltage: float, ac_voltage: float,
-                            count: int = 4) -> tuple[tuple[float, float, float],
-                                                     tuple[float, ...]]:
-    """V^2 of the 0/1 meander without truncation: ((P0, P1, 0), (P3, P5, ...)) [V^2].
-
-    V = W + dW M(t), M in {0, 1} (duty 1/2) has M^2 = M, so V^2 = W^2 + (2 W dW + dW^2) M(t)
-    exactly, and M = 1/2 + (2/pi) sum_{k odd} sin(k Lambda t)/k.  Hence
-    ``P0 = W^2 + W dW + dW^2/2``, ``P_k = (2/pi)(2 W dW + dW^2)/k`` for sin(k Lambda t),
-    k = 1, 3, 5, ..., and no cos(2 Lambda t) term.  Returns the first ``count`` odd harmonics:
-    P1 in the triple, P3, P5, P7 separately (harmonics above 7 Lambda are non-resonant for
-    every term of the slow flow at first order and are dropped; docs/model.md section 3.3).
-    """
-    w, dw = dc_voltage, ac_voltage
-    amp = 2.0 * w * dw + dw * dw
-    p0 = w * w + 0.5 * amp
-    p1 = 2.0 * amp / math.pi
-    higher = tuple(p1 / k for k in range(3, 2 * count, 2))
-    return (p0, p1, 0.0), higher
-
-
-def voltage_harmonics(model: str, dc_voltage: float,
-                      ac_voltage: float) -> tuple[tuple[float, float, float], tuple[float, ...]]:
-    """((P0, P1, P2), higher harmonics) of V^2 for ``electrostatics.model`` [V^2]."""
-    if model == "exact":
-        return exact_meander_harmonics(dc_voltage, ac_voltage)
-    return meander_voltage_harmonics(dc_voltage, ac_voltage), ()
-
-
 @dataclass(frozen=True)
 class ModalCoefficients:
     """Every coefficient of the dimensionless modal equations for one configuration.
@@ -466,13 +381,6 @@ class ModalCoefficients:
             "quartic_cs3": float(q[3]), "quartic_s4": float(q[4]),
             "detuning": self.detuning,
         }
-
-
-def exact_hessian_at_rest(gap_amplitude: float, gap_angle: float) -> np.ndarray:
-    """E2 of the exact model: Hessian at q = 0 of the exact co-energy, first order in g:
-    ``Phi = |q|^2/2 - (3/4) g [(C^2 - S^2) cos phi_g - 2 C S sin phi_g] + O(|q|^4)``."""
-    gc, gs = gap_amplitude * math.cos(gap_angle), gap_amplitude * math.sin(gap_angle)
-    return np.eye(2) - 1.5 * np.array([[gc, -gs], [-gs, -gc]])
 
 
 def tongue_center_detuning(mass: np.ndarray, stiffness: np.ndarray,
