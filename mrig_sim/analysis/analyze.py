@@ -502,7 +502,7 @@ def format_table(report: dict) -> str:
         f"{'seg':>3} {'t [s]':>15} {'true':>8} {'measured':>13} {'analytic':>13} "
         f"{'eta*Omega':>13} {'nonlin':>10} {'drift':>11} {'drift':>10} {'scale':>12} "
         f"{'angle err':>10}",
-        f"{'':>3} {'':>15} {'[rad/s]':>8} {'[rad/s]':>13} {'(4.7)':>13} {'':>13} "
+        f"{'':>3} {'':>15} {'[rad/s]':>8} {'[rad/s]':>13} {'(Adler)':>13} {'':>13} "
         f"{'[rad/s]':>10} {'[rad/s]':>11} {'[deg/h]':>10} {'factor':>12} {'[rad]':>10}",
     ]
     for r in report["segments"]:
