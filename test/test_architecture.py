@@ -27,3 +27,20 @@ def test_core_runs_a_simulation_without_ros():
     for _ in range(100):
         core.advance(1e-3, 1.0)
     assert core.sample().reading.estimated_angle > 0.09
+
+
+def test_analysis_does_not_import_the_cli():
+    """The CLI imports the analysis package, never the other way round (issue 8 item 11)."""
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / "mrig_sim" / "analysis"
+    for path in root.glob("*.py"):
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom):
+                mod = node.module or ""
+                assert not (mod.startswith("mrig_sim.cli") or (node.level >= 2
+                                                                and mod.startswith("cli"))), path
+            elif isinstance(node, ast.Import):
+                assert not any(a.name.startswith("mrig_sim.cli") for a in node.names), path

@@ -112,3 +112,20 @@ def test_unknown_electrostatics_model_is_rejected():
     assert out.returncode == 2
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and "electrostatics.model" in lines[0]
+
+
+@pytest.mark.parametrize("setting,name", [
+    ("defects.damping_mismatch=-0.1", "defects.damping_mismatch"),
+    ("defects.damping_mismatch=nan", "defects.damping_mismatch"),
+    ("defects.gap_amplitude=-1e-3", "defects.gap_amplitude"),
+    ("defects.gap_amplitude=nan", "defects.gap_amplitude"),
+    ("defects.density_amplitude=-1e-7", "defects.density_amplitude"),
+    ("defects.gap_angle=inf", "defects.gap_angle"),
+])
+def test_bad_defect_values_exit_2_naming_the_parameter(setting, name, capsys):
+    from mrig_sim.cli.main import main
+
+    assert main(["simulate", "--rate-profile", "constant:1", "--duration", "0.01", "--set",
+                 setting]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and name in err[0] and err[0].startswith("mrig-sim: error:")

@@ -19,7 +19,7 @@ BASE = ["simulate", "--rate-profile", "steps:0@0,1@0.3,-1@0.6", "--duration", "0
 
 @pytest.mark.parametrize("ref", REFERENCES, ids=[r.name for r in REFERENCES])
 def test_reference_bag_is_reproduced(ref, tmp_path, capsys):
-    bag = write_reference(ref, tmp_path)
+    bag = write_reference(ref, tmp_path, main)
     reference = DATA / ref.name
     assert (reference / "metadata.yaml").is_file(), "run mrig-sim regen-references"
     assert reference.stat().st_size and sum(p.stat().st_size for p in reference.iterdir()) \

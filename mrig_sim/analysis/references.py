@@ -10,10 +10,17 @@ review ``git diff --stat test/data`` and the compare output, and commit the new 
 
 from __future__ import annotations
 
+import contextlib
+import io
 import shutil
 import tempfile
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+
+#: runs one ``mrig-sim`` command line (the CLI's ``main``; passed in by the caller so that
+#: this module does not import the CLI, which imports the analysis package)
+Runner = Callable[[Sequence[str]], int]
 
 
 @dataclass(frozen=True)
@@ -47,15 +54,12 @@ REFERENCES: tuple[Reference, ...] = (
 )
 
 
-def write_reference(ref: Reference, out_dir: str | Path) -> Path:
-    """Run one reference command into ``out_dir/<name>`` (must not exist)."""
-    from mrig_sim.cli.main import main  # noqa: PLC0415
-    import contextlib  # noqa: PLC0415
-    import io  # noqa: PLC0415
-
+def write_reference(ref: Reference, out_dir: str | Path, run: Runner) -> Path:
+    """Run one reference command with ``run`` (``mrig_sim.cli.main.main``) into
+    ``out_dir/<name>`` (must not exist)."""
     target = Path(out_dir) / ref.name
     with contextlib.redirect_stdout(io.StringIO()):
-        rc = main(ref.command(target))
+        rc = run(ref.command(target))
     if rc != 0:
         raise RuntimeError(f"reference {ref.name}: mrig-sim simulate exited with {rc}")
     return target
@@ -82,7 +86,8 @@ def readme_text(out: str = "test/data") -> str:
     return "\n".join(lines) + "\n"
 
 
-def regenerate(out_dir: str | Path, names: list[str] | None = None) -> list[Path]:
+def regenerate(out_dir: str | Path, run: Runner,
+               names: list[str] | None = None) -> list[Path]:
     """Rewrite the reference bags (and README.md) in ``out_dir``; returns the bag paths.
 
     Each bag is written to a temporary directory first and then replaces the old one, so an
@@ -96,7 +101,7 @@ def regenerate(out_dir: str | Path, names: list[str] | None = None) -> list[Path
                          f"{', '.join(r.name for r in REFERENCES)}")
     written = []
     with tempfile.TemporaryDirectory(dir=out, prefix=".regen-") as tmp:
-        fresh = [write_reference(ref, tmp) for ref in chosen]
+        fresh = [write_reference(ref, tmp, run) for ref in chosen]
         for ref, path in zip(chosen, fresh, strict=True):
             target = out / ref.name
             if target.exists():

@@ -146,8 +146,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
 def cmd_regen_references(args: argparse.Namespace) -> int:
     from mrig_sim.analysis.references import regenerate  # noqa: PLC0415
 
+    from .main import main  # noqa: PLC0415 - the runner of the reference commands
+
     names = args.only.split(",") if args.only else None
-    for path in regenerate(args.out, names):
+    for path in regenerate(args.out, main, names):
         size = sum(p.stat().st_size for p in path.iterdir())
         print(f"wrote {path} ({size / 1024:.1f} KiB)")
     print(f"wrote {Path(args.out) / 'README.md'}; review with 'git diff --stat {args.out}' "
