@@ -19,7 +19,7 @@ from mrig_sim.dynamics.slow_flow import SlowFlow, rest_growth_rate
 from mrig_sim.dynamics.stepper import SlowFlowStepper
 from mrig_sim.dynamics.system import ModalSystem
 from mrig_sim.resonator.parameters import Defects, Excitation
-from mrig_sim.resonator.reduction import meander_voltage_harmonics, modal_coefficients
+from mrig_sim.resonator.reduction import modal_coefficients
 
 
 def coeffs_at(basis, dc, ac, detuning=None):
@@ -52,7 +52,7 @@ def test_closed_form_tongue_agrees_with_slow_flow_eigenvalues(table1_basis):
 def test_starting_voltage_is_the_closed_form_threshold(table1_basis):
     base = coeffs_at(table1_basis, 10.0, 4.0)
     dw = starting_ac_voltage(base, 10.0)
-    p0, p1, _ = meander_voltage_harmonics(10.0, dw)
+    p0, p1, _ = base.with_voltages(10.0, dw).voltage_squared     # the model's meander
     sigma = 2 * math.sqrt(1 - base.electrostatic * p0) - 2
     assert base.electrostatic * p1 == pytest.approx(2 * (1 + sigma / 2) * base.damping, rel=1e-9)
     assert 1.0 < dw < 3.0      # 'a volt or two' at W = 10 V
