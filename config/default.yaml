@@ -39,6 +39,9 @@ mrig_gyro:
     electrodes:
       # fraction of the rim circumference covered by electrodes (scales the electrostatic terms; 1 = full rim, as in the paper)
       coverage: 1.0  # [-] (0, 1]
+    electrostatics:
+      # 'exact': the co-energy integrated exactly over the rim and the exact 0/1 meander harmonics; 'quartic': the paper's 4th-order co-energy and first-harmonic meander (for comparing with the paper's figures)
+      model: 'exact'  # one of 'exact', 'quartic'
     excitation:
       # DC voltage W on every electrode group
       dc_voltage: 10.0  # [V] [0, 200]
@@ -59,6 +62,14 @@ mrig_gyro:
       stiffness_amplitude: 0.0  # [-] [0, 0.5]
       # phase phi_E of the stiffness harmonic cos(2 n phi + phi_E)
       stiffness_angle: 0.0  # [rad] [-6.28319, 6.28319]
+      # damping mismatch delta: the two principal damping axes have 1/Q (1 +- delta/2)
+      damping_mismatch: 0.0  # [-] [0, 1]
+      # physical angle on the disk of the more strongly damped axis (1/Q (1 + delta/2))
+      damping_angle: 0.0  # [rad] [-6.28319, 6.28319]
+      # relative amplitude g of the 2n-th gap harmonic d(phi) = d (1 + g cos(2 n phi + phi_g))
+      gap_amplitude: 0.0  # [-] [0, 0.5]
+      # phase phi_g of the gap harmonic cos(2 n phi + phi_g)
+      gap_angle: 0.0  # [rad] [-6.28319, 6.28319]
     initial:
       # initial standing-wave amplitude (rim displacement / gap) at start and on reset
       amplitude: 0.05  # [-] (0, 0.95]

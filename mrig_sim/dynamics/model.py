@@ -23,6 +23,7 @@ from mrig_sim.resonator.reduction import (
 )
 
 from .orbital import state_for_standing_wave
+from .precession import PrecessionPrediction, predict_precession
 from .slow_flow import SlowFlow, rest_growth_rate
 from .system import ModalSystem
 
@@ -49,7 +50,8 @@ class GyroModel:
                 config.geometry, config.material, config.mode_number):
             basis = reduce_structure(config.geometry, config.material, config.mode_number)
         coeffs = modal_coefficients(basis, config.quality_factor, config.excitation,
-                                    config.defects, config.electrode_coverage)
+                                    config.defects, config.electrode_coverage,
+                                    config.electrostatics_model)
         system = ModalSystem.from_coefficients(coeffs)
         return cls(config=config, basis=basis, coefficients=coeffs, system=system,
                    flow=SlowFlow.from_system(system),
@@ -70,3 +72,8 @@ class GyroModel:
     def rest_growth_rate(self) -> float:
         """Growth rate [1/s] of small oscillations (> 0: the pump sustains them)."""
         return rest_growth_rate(self.system)
+
+    @cached_property
+    def precession_prediction(self) -> PrecessionPrediction:
+        """Adler reduction of the defects on the pumped limit cycle (analytic, ~5 ms)."""
+        return predict_precession(self.basis, self.coefficients, self.flow)

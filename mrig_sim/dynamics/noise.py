@@ -241,12 +241,16 @@ def voltage_sensitivity(model, eps: float = 1e-3) -> SlowFlow:
         exc = Excitation(dc_voltage=volts, ac_voltage=cfg.excitation.ac_voltage,
                          detuning=coeffs.detuning, detuning_mode="fixed")
         c = modal_coefficients(model.basis, cfg.quality_factor, exc, cfg.defects,
-                               cfg.electrode_coverage)
+                               cfg.electrode_coverage, cfg.electrostatics_model)
         return SlowFlow.from_system(ModalSystem.from_coefficients(c))
 
     lo, hi = (w - eps, w + eps) if w >= eps else (w, w + eps)
     f_lo, f_hi = flow_at(lo), flow_at(hi)
     span = hi - lo
+    exact = None
+    if f_hi.exact is not None:      # the exact force is linear in its V^2(psi) weights
+        exact = replace(f_hi.exact, weight=np.ascontiguousarray(
+            (f_hi.exact.weight - f_lo.exact.weight) / span))
     return replace(f_hi, linear=(f_hi.linear - f_lo.linear) / span,
                    coriolis=np.zeros_like(f_hi.coriolis),
-                   cubic=(f_hi.cubic - f_lo.cubic) / span)
+                   cubic=(f_hi.cubic - f_lo.cubic) / span, exact=exact)

@@ -11,8 +11,8 @@ coefficients inlined.
 Parameter changes: build a new :class:`~mrig_sim.dynamics.slow_flow.SlowFlow` (about a
 millisecond) and call :meth:`SlowFlowStepper.set_flow` between two steps.
 
-Status: ``ok``; ``contact`` once the rim reaches the electrodes (max |C| or |S| over the fast
-phase >= 1): the state is frozen at the first sub-step that reached the gap and further steps
+Status: ``ok``; ``contact`` once the rim reaches the electrodes (the major semi-axis r of the
+orbit, the rim maximum over the rim and the fast phase, >= 1; orientation-invariant): the state is frozen at the first sub-step that reached the gap and further steps
 do nothing until :meth:`reset`.
 
 Noise (:meth:`SlowFlowStepper.set_diffusion`, physics in :mod:`mrig_sim.dynamics.noise`): with
@@ -28,7 +28,7 @@ import math
 import numpy as np
 
 from .errors import NonFiniteInputError
-from .orbital import contact_amplitudes
+from .orbital import rim_amplitude
 from .slow_flow import MONOMIALS, SlowFlow
 
 #: sub-step bound as a fraction of 1/rho (RK4 local error ~ (h rho)^5 / 120)
@@ -44,6 +44,9 @@ def compile_rhs(flow: SlowFlow):
     zeros of the averaged equations up to quadrature round-off and are dropped.  The tests
     check the compiled field against :meth:`SlowFlow.rhs`.
     """
+    kernel = flow.kernel()
+    if kernel is not None:          # exact electrostatics: the numba-compiled field
+        return kernel
     lin, cor, cub = flow.linear, flow.coriolis, flow.cubic
     tol_l = ZERO_TOLERANCE * max(float(np.max(np.abs(lin))), 1e-300)
     tol_c = ZERO_TOLERANCE * max(float(np.max(np.abs(cor))), 1e-300)
@@ -224,9 +227,17 @@ class SlowFlowStepper:
                 hd = 0.5 * dw
                 y0, y1 = y0 + hd * (a0 + b0), y1 + hd * (a1 + b1)
                 y2, y3 = y2 + hd * (a2 + b2), y3 + hd * (a3 + b3)
-            if not (y0 * y0 + y1 * y1 < 1.0 and y2 * y2 + y3 * y3 < 1.0):   # also NaN
+            # rim maximum r = |A| + |B| (major semi-axis) >= 1: contact (also NaN)
+            if not (math.hypot(y0 + y3, y2 - y1) + math.hypot(y0 - y3, y2 + y1) < 2.0):
+                at_gap = True
                 if all(math.isfinite(v) for v in (y0, y1, y2, y3)):
                     x0, x1, x2, x3 = y0, y1, y2, y3     # the first state at the gap
+                else:       # not finite: refine this sub-step (see _refined_substep)
+                    (x0, x1, x2, x3), at_gap = self._refined_substep((x0, x1, x2, x3), h,
+                                                                     r0, slope)
+                    self._rho_key = None
+                if not at_gap:
+                    continue
                 self._x = (x0, x1, x2, x3)
                 self.time += (i + 1) * h
                 self.status = "contact"
@@ -237,6 +248,41 @@ class SlowFlowStepper:
         self.time += dt
         self.substeps += count
         return self.status
+
+    def _refined_substep(self, x: tuple[float, float, float, float], h: float, r0: float,
+                         slope: float) -> tuple[tuple[float, float, float, float], bool]:
+        """Redo one sub-step of length ``h`` from ``x`` in 2, 4, 8, ... RK4 pieces after it
+        gave a non-finite state (RK4 outside its stability region, or a stage beyond the
+        gap where the exact electrostatic force is undefined).  Returns (state, at_gap):
+        the end state with at_gap False, or the first (finite) piece end at the gap (or
+        the last finite one, when 2^20 pieces still fail) with at_gap True."""
+        f = self._rhs
+        for level in range(1, 21):
+            pieces = 2 ** level
+            hp = h / pieces
+            y = x
+            ok = True
+            for k in range(pieces):
+                ra = r0 + slope * k * hp
+                rm, rb = ra + slope * 0.5 * hp, ra + slope * hp
+                x0, x1, x2, x3 = y
+                k0 = f(x0, x1, x2, x3, ra)
+                hh = 0.5 * hp
+                k1 = f(x0 + hh * k0[0], x1 + hh * k0[1], x2 + hh * k0[2], x3 + hh * k0[3], rm)
+                k2 = f(x0 + hh * k1[0], x1 + hh * k1[1], x2 + hh * k1[2], x3 + hh * k1[3], rm)
+                k3 = f(x0 + hp * k2[0], x1 + hp * k2[1], x2 + hp * k2[2], x3 + hp * k2[3],
+                       rb)
+                z = tuple(y[j] + hp / 6.0 * (k0[j] + 2.0 * (k1[j] + k2[j]) + k3[j])
+                          for j in range(4))
+                if not all(math.isfinite(v) for v in z):
+                    ok = False
+                    break
+                y = z
+                if rim_amplitude(np.array(y)) >= 1.0:
+                    return y, True
+            if ok:
+                return y, False
+        return y, True
 
     def precession_rate(self, rate: float) -> float:
         """Instantaneous modal pattern-angle rate d theta/dt [rad/s] at the current state.
@@ -254,5 +300,5 @@ class SlowFlowStepper:
                       + (complex(da - dn, db + dm) / big_b).imag)
 
     def contact_amplitude(self) -> float:
-        """max(|C|, |S|) over the fast phase at the current state (gap fraction)."""
-        return max(contact_amplitudes(np.array(self._x)))
+        """Rim maximum over the rim and the fast phase (major semi-axis r) [gap fraction]."""
+        return rim_amplitude(np.array(self._x))

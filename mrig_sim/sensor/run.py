@@ -23,6 +23,7 @@ from mrig_sim.dynamics.analytic import free_precession_rate, instantaneous_prece
 from mrig_sim.dynamics.model import GyroModel
 from mrig_sim.dynamics.noise import fast_force_covariance, integrate_fast_with_noise
 from mrig_sim.params import ParameterSet
+from mrig_sim.dynamics.orbital import rim_amplitude, whole_turn_mean_rate
 
 from .core import THERMAL_STREAM
 from .profiles import RateProfile
@@ -193,7 +194,7 @@ def _finish(res: RunResult, duration: float) -> None:
     gyro, t, status = res.model, res.time, res.status
     if status == "contact":
         res.message = (f"contact at t = {t[-1]:.6g} s: the rim reached the electrodes "
-                       f"(max |C|, |S| >= 1); lower excitation.ac_voltage / dc_voltage")
+                       f"(rim amplitude r >= 1); lower excitation.ac_voltage / dc_voltage")
     elif res.major[-1] < DECAYED_AMPLITUDE:
         res.status = "decayed"
         res.message = (f"the oscillation decayed (r = {res.major[-1]:.2e} < "
@@ -206,17 +207,21 @@ def summarize(res: RunResult, duration: float) -> dict:
     """The ``--json`` summary (see ``mrig-sim simulate --help``)."""
     coeffs = res.model.coefficients
     window = _last_constant_window(res.profile, duration, float(res.time[-1]))
-    measured = analytic = math.nan
+    prediction = res.model.precession_prediction
+    measured = analytic = paper = math.nan
     seg = None
     if window is not None:
         lo, hi, rate = window
         sel = (res.time >= lo - 1e-12) & (res.time <= hi + 1e-12)
         if np.count_nonzero(sel) >= 3:
             tt, th = res.time[sel], res.modal_angle[sel]
-            measured = float(np.polyfit(tt - tt[0], th, 1)[0])
-            analytic = float(np.mean([free_precession_rate(coeffs, rate, r, q) for r, q in
-                                      zip(res.major[sel], res.quadrature[sel], strict=True)]))
-            seg = {"t_start": lo, "t_end": hi, "true_rate_rad_s": rate}
+            measured, turns = whole_turn_mean_rate(tt, th)
+            analytic = prediction.mean_rate(rate)
+            paper = float(np.mean([free_precession_rate(coeffs, rate, r, q) for r, q in
+                                   zip(res.major[sel], res.quadrature[sel], strict=True)]))
+            if not math.isfinite(analytic):    # no pumped limit cycle: free law (4.7)
+                analytic = paper
+            seg = {"t_start": lo, "t_end": hi, "true_rate_rad_s": rate, "half_turns": turns}
     return {
         "status": res.status,
         "message": res.message,
@@ -226,6 +231,10 @@ def summarize(res: RunResult, duration: float) -> dict:
         "estimated_angle_rad": float(res.estimated_angle[-1]),
         "measured_precession_rate_rad_s": measured,
         "analytic_precession_rate_rad_s": analytic,
+        "lock_in_rate_rad_s": prediction.lock_in_rate,
+        "drift_amplitude_rad_s": prediction.drift_amplitude,
+        "paper_precession_rate_rad_s": paper,
+        "analytic_law": "adler" if math.isfinite(prediction.drift_amplitude) else "eq4.7",
         "analytic_linear_rate_rad_s": (coeffs.eta * seg["true_rate_rad_s"] if seg else math.nan),
         "rate_segment": seg,
         "energy": float(res.energy[-1]),
@@ -284,7 +293,7 @@ def _full_advancer(gyro: GyroModel, x0: np.ndarray,
             sol = solve_ivp(rhs, (tau0, tau1), holder["y"], method="DOP853", rtol=1e-10,
                             atol=1e-12)
             holder["y"], holder["tau"] = sol.y[:, -1], tau1
-            if max(abs(holder["y"][0]), abs(holder["y"][1])) >= 1.0:
+            if not rim_amplitude(self.state()) < 1.0:      # orientation-invariant, also NaN
                 return "contact"
             return "ok"
 
