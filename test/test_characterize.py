@@ -43,11 +43,11 @@ def test_default_device(tmp_path, capsys):
 
 def test_defective_device_lock_in_and_bias_vs_angle(tmp_path, capsys):
     """delta_rho = 3e-7 at 0.3 rad: lock-in bracketed around the phase reduction's F0/|eta|
-    (4.985 rad/s) and the 2 theta harmonic of the bias within 5 % of the reduction."""
+    (4.823 rad/s, exact electrostatics) and the 2 theta harmonic of the bias within 5 % of the reduction."""
     rep, _ = _characterize(tmp_path, capsys, ["--set", "defects.density_amplitude=3e-7",
                                               "--set", "defects.density_angle=0.3"])
     li = rep["lock-in"]
-    assert li["closed_form_rad_s"] == pytest.approx(4.985, rel=2e-3)
+    assert li["closed_form_rad_s"] == pytest.approx(4.823, rel=2e-3)
     assert li["locked_at"] and li["free_at"]
     assert max(li["locked_at"]) < li["closed_form_rad_s"] < min(li["free_at"])
     ba = rep["bias vs angle"]

@@ -205,7 +205,7 @@ def test_contact_status_and_amplitude_do_not_depend_on_the_pattern_angle(model, 
     # invariant, so the runs differ only by round-off of a rotated state (~1e-15 per step,
     # amplified by the build-up): the amplitude maximum agrees to 1e-8.
     angles = (0.0, 0.2618, float(np.random.default_rng(8).uniform(-math.pi, math.pi)))
-    runs = [simulate(ParameterSet({"excitation.ac_voltage": ac_voltage,
+    runs = [simulate(ParameterSet({**PHYSICS_NOISE_OFF, "excitation.ac_voltage": ac_voltage,
                                    "electrostatics.model": model,
                                    "initial.pattern_angle": ang}),
                      parse_profile("constant:0"), 0.3, 1000.0) for ang in angles]

@@ -1,6 +1,6 @@
 """examples/planar_ekf.py (gyro + wheel-odometry EKF) on short bags written by simulate --out.
 
-The bound for the ideal disk, |EKF heading - truth| <= 1e-6 rad, is the sum of what can move
+The bound for the ideal, noise-free disk (thermomechanical and readout noise off), |EKF heading - truth| <= 1e-6 rad, is the sum of what can move
 the fused heading away from the true one (examples/README.md): (1) the gyro's own angle error:
 on the ideal disk only the RK4 start-up transient, <= 1e-7 rad (README, "Analysing a bag",
 accuracy); (2) leakage of the odometry into the fused rate, weight GYRO_VAR_FLOOR /
@@ -45,7 +45,7 @@ def _run_example(*bags):
 
 @pytest.mark.parametrize("profile", ["steps:0@0,0.6@0.5,-0.3@1.5,0.4@2", "sine:0.5,0.2"])
 def test_ideal_disk_heading_error_below_bound(tmp_path, profile, capsys):
-    bag = _bag(tmp_path, "ideal", profile)
+    bag = _bag(tmp_path, "ideal", profile, "noise.thermomechanical=false", "noise.readout=false")
     (result,) = _run_example(bag)
     assert result["samples"] == 126 and result["duration_s"] == pytest.approx(2.5)
     assert ("exact" in result["truth"]) == profile.startswith("steps")

@@ -123,7 +123,7 @@ def test_allan_command_fits_the_predicted_arw(tmp_path, capsys):
     for key in ("tau_s", "adev_rad_s", "arw_deg_rt_h", "bias_instability_deg_h",
                 "rrw_deg_h_rt_h"):
         assert key in out
-    assert out["predicted_arw_rad_rt_s"] == pytest.approx(8.1e-6, rel=0.01)
+    assert out["predicted_arw_rad_rt_s"] == pytest.approx(8.96e-6, rel=0.01)
     # the fit separates the readout's white angle noise (3 Q^2 / tau^2) from the ARW
     assert out["arw_rad_rt_s"] == pytest.approx(out["predicted_arw_rad_rt_s"], rel=0.15)
     adev, pred = np.array(out["adev_rad_s"]), np.array(out["predicted_adev_rad_s"])

@@ -106,7 +106,7 @@ def test_static_arw_matches_the_derived_value():
     overlapping ADEV at tau <= 1 s has a few % standard error; the log-mean over four taus
     averages them)."""
     sim, pred = _static_arw({"seed": 5})
-    assert pred == pytest.approx(8.1e-6, rel=0.02)            # the derived number (model.md)
+    assert pred == pytest.approx(8.96e-6, rel=0.02)           # the derived number (model.md)
     assert sim == pytest.approx(pred, rel=0.15)
 
 
