@@ -75,11 +75,21 @@ def test_set_reject_describe_atomic(tmp_path):
                 assert word in res.reason, (label, res.reason)
             reasons[label] = res.reason
             assert unchanged(), label
-        # unknown name: rclpy itself refuses (undeclared parameter)
+        # unknown and empty names: refused with a reason that names them (issue 14 item 7;
+        # rclpy alone says "undeclared parameter(s): []" and accepts '')
         res = probe.set({"excitation.dc_voltge": 12.0})
         assert not res[0].successful
-        assert "undeclared" in res[0].reason
+        assert "'excitation.dc_voltge'" in res[0].reason and "unknown" in res[0].reason
         reasons["unknown name"] = res[0].reason
+        res = probe.set({"": 1.0})
+        assert not res[0].successful and "empty name" in res[0].reason, res[0].reason
+        res = probe.set({"excitation.dc_voltage": 13.0, "bogus.name": 1, "": "x"},
+                        atomically=True)
+        assert not res.successful
+        assert "'bogus.name'" in res.reason and "empty name" in res.reason, res.reason
+        assert unchanged()
+        names = probe.result(probe.params.list_parameters()).result.names
+        assert "" not in names and "bogus.name" not in names
         # atomic request with one bad value changes nothing
         res = probe.set({"excitation.dc_voltage": 13.0, "excitation.ac_voltage": -1.0},
                         atomically=True)

@@ -14,6 +14,12 @@ millisecond) and call :meth:`SlowFlowStepper.set_flow` between two steps.
 Status: ``ok``; ``contact`` once the rim reaches the electrodes (max |C| or |S| over the fast
 phase >= 1): the state is frozen at the first sub-step that reached the gap and further steps
 do nothing until :meth:`reset`.
+
+Compute budget (:mod:`mrig_sim.dynamics.budget`): ``step(..., max_substeps=N)`` integrates at
+most N sub-steps of the planned length; if the step needs more, only the first ``N h`` seconds
+of it are integrated, the rest is skipped (the state stands still over it, like a clamped clock
+jump), :attr:`time` still advances by the whole ``dt``, the step returns ``overrun`` (the
+status stays ``ok``) and :attr:`overruns` / :attr:`skipped_time` count it.
 """
 
 from __future__ import annotations
@@ -79,6 +85,8 @@ class SlowFlowStepper:
         self.time = 0.0
         self.status = "ok"
         self.substeps = 0
+        self.overruns = 0           # steps cut short by max_substeps
+        self.skipped_time = 0.0     # seconds of those steps that were not integrated
         self._x = self._checked_state(state)
 
     @staticmethod
@@ -133,10 +141,13 @@ class SlowFlowStepper:
         rho = self._rho
         return min(self.max_step, STABILITY_FRACTION / rho) if rho > 0 else self.max_step
 
-    def step(self, dt: float, rate: float, rate_end: float | None = None) -> str:
+    def step(self, dt: float, rate: float, rate_end: float | None = None,
+             max_substeps: int | None = None) -> str:
         """Advance by ``dt`` [s] with base rate ``rate`` [rad/s] (linearly to ``rate_end``).
 
-        Returns the status after the step (``ok`` or ``contact``).  Raises
+        ``max_substeps``: the compute budget of this step (see the module docstring; None:
+        unlimited).  Returns the status after the step (``ok``, ``contact``, or ``overrun``
+        when the budget cut the step short).  Raises
         :class:`NonFiniteInputError` for a non-finite ``dt`` or rate, ``ValueError`` for
         ``dt < 0``; nothing changes then.
         """
@@ -150,8 +161,12 @@ class SlowFlowStepper:
             self.time += dt
             return self.status
         h_max = self.substep_for(max(abs(rate), abs(r_end)))
-        count = max(1, math.ceil(dt / h_max - 1e-9))
+        count = max(1, math.ceil(dt / h_max - 1e-9)) if h_max > 0.0 else math.inf
         h = dt / count
+        skipped = 0.0
+        if max_substeps is not None and count > max_substeps:     # the compute budget
+            count, h = int(max_substeps), h_max
+            skipped = dt - count * h
         slope = (r_end - rate) / dt
         f = self._rhs
         x0, x1, x2, x3 = self._x
@@ -181,6 +196,10 @@ class SlowFlowStepper:
         self._x = (x0, x1, x2, x3)
         self.time += dt
         self.substeps += count
+        if skipped > 0.0:
+            self.overruns += 1
+            self.skipped_time += skipped
+            return "overrun"
         return self.status
 
     def precession_rate(self, rate: float) -> float:

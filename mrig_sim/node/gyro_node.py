@@ -26,8 +26,10 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
@@ -40,13 +42,15 @@ from mrig_sim.params import (
     ParameterSet,
     validate_value,
 )
+from mrig_sim.dynamics.budget import MAX_SUBSTEPS_PER_TICK
 from mrig_sim.params.values import NODE_NAME
 from mrig_sim.recording import RecordingError
+from mrig_sim.sensor.budget import model_cost, structure_precheck
 from mrig_sim.sensor.core import GyroCore
 from mrig_sim.sensor.errors import ProfileError
 from mrig_sim.sensor.profiles import parse_profile
 
-from .inputs import ProfileRateInput, StepClock, TopicRateInput
+from .inputs import InputLossMonitor, ProfileRateInput, StepClock, TopicRateInput
 from .messages import (
     RATE_INPUT_TYPES,
     TOPICS,
@@ -61,6 +65,21 @@ from .recorder import NodeRecorder
 
 _THROTTLE = 2.0  # s between repeated warnings of one kind
 _RESUBSCRIBE_DELAY = 0.05  # s between destroying the angular_rate subscription and a new one
+
+
+#: first words of the reason of an accepted structure change (the answer before the rebuild)
+PENDING_NOTE = "accepted, pending"
+#: node parameters that do not change the model
+NODE_ONLY_NAMES = frozenset(n for n, s in SPECS_BY_NAME.items() if s.group == "node")
+#: node parameters that enter the predicted step cost
+COST_NODE_NAMES = frozenset({"publish_rate", "rate_input.max_rate"})
+
+
+def unknown_names_reason(names: list[str]) -> str:
+    """The rejection of a request naming parameters the node does not have."""
+    shown = ", ".join("'' (the empty name)" if not n else repr(n) for n in names)
+    return (f"unknown parameter{'s' if len(names) > 1 else ''} {shown}: not declared by "
+            f"mrig_gyro ('mrig-sim params' lists the names); nothing was changed")
 
 
 def _period(params) -> float:
@@ -104,7 +123,9 @@ class GyroNode(Node):
             parse_profile(str(params["rate_input.profile"]), duration=None)
 
         self._core = GyroCore(params)
+        self._core.check_budget()      # ParameterError (exit 2) when it cannot keep real time
         self._target = params          # latest accepted parameter set
+        self._prepared = None          # (params, model) built by the on-set callback
         self._applied = params         # what the core runs with
         self._rebuild = None           # (params, future, t_start) of a structure change
         self._rebuilder = Rebuilder()
@@ -119,6 +140,10 @@ class GyroNode(Node):
         self._origin: float | None = None
         self._dropped_reported = 0
         self._closed = False
+        self._overruns_reported = 0
+        self._lost_reported = 0
+        self._overrun_logged = 0
+        self._stale_inputs = 0
 
         clock = self.get_clock()
         self._steps = StepClock(_max_jump(params, self._sim_time()), clock.now().nanoseconds)
@@ -131,6 +156,7 @@ class GyroNode(Node):
         self._topic_input = TopicRateInput(float(params["rate_input.timeout"]),
                                            float(params["rate_input.max_rate"]))
         self._profile_input = None
+        self._loss = InputLossMonitor()
         self._want_input = None
         self._input_retry_at = 0.0
         self._setup_input(params)
@@ -201,26 +227,41 @@ class GyroNode(Node):
         if kind is None or self._sub is not None or time.monotonic() < self._input_retry_at:
             return
         try:
-            self._sub = self.create_subscription(kind.spec.msg_class, kind.spec.name,
-                                                 self._on_rate, kind.spec.rclpy_qos())
+            # the callback is bound to its own type: a message still queued on a destroyed
+            # subscription of another type is recognised (and ignored), never misread
+            self._sub = self.create_subscription(
+                kind.spec.msg_class, kind.spec.name,
+                lambda msg, kind=kind: self._on_rate(msg, kind), kind.spec.rclpy_qos(),
+                event_callbacks=SubscriptionEventCallbacks(
+                    message_lost=lambda info, kind=kind: self._on_message_lost(info, kind)))
         except Exception as exc:  # noqa: BLE001  (rclpy raises RCLError; retried next step)
             self.get_logger().info(f"angular_rate subscription ({kind.key}) not ready yet: "
                                    f"{exc}; retrying", throttle_duration_sec=_THROTTLE)
             self._input_retry_at = time.monotonic() + _RESUBSCRIBE_DELAY
             return
         self._input_type = kind
+        self._loss.restart()
         if getattr(self, "_recorder", None) is not None:
             self._recorder.set_input(self._sub.topic_name, kind.spec)
 
-    def _on_rate(self, msg) -> None:
+    def _on_rate(self, msg, kind) -> None:
+        if kind is not self._input_type or self._profile_input is not None:
+            self._stale_inputs += 1     # queued before a rate_input change: not the input now
+            return
+        stamp = msg.header.stamp
+        self._loss.observe(stamp.sec * 1_000_000_000 + stamp.nanosec)
         t_ns = self.get_clock().now().nanoseconds
         if self._recorder is not None:
             self._recorder.write_input(msg, t_ns)
-        why = self._topic_input.offer(self._steps.seconds(t_ns), self._input_type.rate_of(msg))
+        why = self._topic_input.offer(self._steps.seconds(t_ns), kind.rate_of(msg))
         if why is not None:
             self.get_logger().warning(
                 f"dropped an angular_rate message: {why} ({self._topic_input.dropped} dropped "
                 f"so far)", throttle_duration_sec=_THROTTLE)
+
+    def _on_message_lost(self, info, kind) -> None:
+        if kind is self._input_type:
+            self._loss.on_message_lost(info.total_count)
 
     # -- the step ----------------------------------------------------------------------------
     def _on_step(self) -> None:
@@ -247,11 +288,20 @@ class GyroNode(Node):
         core = self._core
         if tick.dt > 0.0:
             try:
+                budget = MAX_SUBSTEPS_PER_TICK      # the hard cap per tick (compute budget)
                 for t0, t1, r0, r1 in source.segments(tick.t0, tick.t1):
-                    core.advance(t1 - t0, r0, r1)
+                    used = core.substeps
+                    core.advance(t1 - t0, r0, r1, max_substeps=budget)
+                    budget = max(0, budget - (core.substeps - used))
             except Exception as exc:  # noqa: BLE001  (keep publishing; reported in diagnostics)
                 self._step_error = f"integration failed: {exc}"
                 self.get_logger().error(self._step_error, throttle_duration_sec=_THROTTLE)
+            if core.overruns > self._overrun_logged:
+                self._overrun_logged = core.overruns
+                self.get_logger().error(
+                    f"overrun: a tick needed more than {MAX_SUBSTEPS_PER_TICK} RK4 sub-steps; "
+                    f"{core.skipped_time:.3g} s not integrated so far (output not valid)",
+                    throttle_duration_sec=_THROTTLE)
         sample = core.sample()
         self._last_sample = sample
         msgs = self._messages.fill(sample, core.state, core.params, now_ns)
@@ -281,11 +331,17 @@ class GyroNode(Node):
         current one (so that rclpy's checks pass) and the reason is kept for the on-set
         callback, which then rejects the whole request with it. Integers for float parameters
         become doubles (``ros2 param set /mrig_gyro excitation.dc_voltage 12`` works).
-        Requests naming an undeclared parameter are left to rclpy (it refuses them).
+        A request naming an undeclared parameter (or the empty name, which rclpy 7.1.6 would
+        accept and declare) is rejected here with a reason that names it: the request is
+        replaced by a no-op (``publish_rate`` at its current value) that the on-set callback
+        then refuses, so nothing changes. (rclpy's own refusal says ``Invalid access to
+        undeclared parameter(s): []``, without the name.)
         """
         self._pre_reject = None
-        if not all(self.has_parameter(p.name) for p in parameters):
-            return parameters
+        unknown = [p.name for p in parameters if not p.name or not self.has_parameter(p.name)]
+        if unknown:
+            self._pre_reject = unknown_names_reason(unknown)
+            return [Parameter("publish_rate", value=self.get_parameter("publish_rate").value)]
         out = []
         for p in parameters:
             spec = SPECS_BY_NAME.get(p.name)
@@ -325,6 +381,9 @@ class GyroNode(Node):
         reason = self._recording_rule(old, new)
         if reason:
             return SetParametersResult(successful=False, reason=reason)
+        pending, reason = self._model_rule(new)
+        if reason:
+            return SetParametersResult(successful=False, reason=reason)
         now_ns = self.get_clock().now().nanoseconds
         if new["recording.enabled"] and not old["recording.enabled"]:
             try:
@@ -338,7 +397,35 @@ class GyroNode(Node):
                                                                   for p in parameters})
         if old["recording.enabled"] and not new["recording.enabled"]:
             self._close_recording()
-        return SetParametersResult(successful=True)
+        return SetParametersResult(successful=True, reason=pending)
+
+    def _model_rule(self, new: ParameterSet) -> tuple[str, str]:
+        """(pending note, rejection reason) of a model change to ``new``, checked before the
+        answer: a change the running eigen-solution covers is built here (~2 ms) and must keep
+        the compute budget; a structure change is pre-checked by scaling
+        (:func:`~mrig_sim.sensor.budget.structure_precheck`) and then built in the worker:
+        the answer says it is pending, and a failure is reported (ERROR in /diagnostics, an
+        error log, the parameters reverted on /parameter_events)."""
+        core = self._core
+        if core.needs_rebuild(core.params, new):
+            why = structure_precheck(core.model, core.params, new)
+            if why:
+                return "", why
+            return (f"{PENDING_NOTE}: the model is rebuilt off the publishing thread; if the "
+                    f"rebuild fails the change is reverted and /diagnostics reports ERROR"), ""
+        changed = core.params.changed_names(new)
+        model_names = changed - NODE_ONLY_NAMES
+        if not (model_names or changed & COST_NODE_NAMES):
+            return "", ""
+        try:
+            model = core.prepare(new) if model_names else core.model
+            core.check_budget(model, new)
+        except ParameterError as exc:
+            return "", str(exc)
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            return "", f"{', '.join(sorted(changed))}: {exc}"
+        self._prepared = (new, model)
+        return "", ""
 
     def _recording_rule(self, old, new) -> str:
         if not (old["recording.enabled"] and new["recording.enabled"]):
@@ -371,6 +458,11 @@ class GyroNode(Node):
             except Exception as exc:  # noqa: BLE001
                 self._rebuild_failed(params, exc)
                 return
+            try:
+                self._core.check_budget(model, params)
+            except ParameterError as exc:
+                self._rebuild_failed(params, exc)
+                return
             self._last_rebuild_s = time.monotonic() - started
             self._rebuilds += 1
             self._rebuild_error = ""
@@ -383,7 +475,11 @@ class GyroNode(Node):
             return
         names = self._applied.changed_names(target)
         only_node = all(SPECS_BY_NAME[n].group == "node" for n in names)
-        self._commit(target, core.model if only_node else None)
+        prepared = self._prepared
+        model = core.model if only_node else (
+            prepared[1] if prepared is not None and prepared[0] is target else None)
+        self._prepared = None
+        self._commit(target, model)
 
     def _commit(self, new: ParameterSet, model) -> None:
         old = self._applied
@@ -401,10 +497,12 @@ class GyroNode(Node):
 
     def _rebuild_failed(self, params, exc: Exception) -> None:
         """A structure change could not be solved: keep running, revert the parameters."""
-        self._rebuild_error = f"parameter change not applied (model rebuild failed: {exc})"
-        self.get_logger().error(self._rebuild_error + "; reverting to the running values")
         applied = self._applied
-        revert = [Parameter(n, value=applied[n]) for n in applied.changed_names(params)]
+        names = sorted(applied.changed_names(params))
+        self._rebuild_error = (f"parameter change {', '.join(f'{n}={params[n]!r}' for n in names)}"
+                               f" not applied and reverted (model rebuild failed: {exc})")
+        self.get_logger().error(self._rebuild_error)
+        revert = [Parameter(n, value=applied[n]) for n in names]
         self._target = applied
         if revert:
             self.set_parameters(revert)
@@ -414,6 +512,7 @@ class GyroNode(Node):
         self._core.reset()
         self._step_error = ""
         self._callback_error = ""
+        self._rebuild_error = ""
         response.success = True
         response.message = ("standing wave re-initialised (initial.amplitude, "
                             "initial.pattern_angle), angle estimate zeroed")
@@ -443,6 +542,21 @@ class GyroNode(Node):
             messages.append(f"{dropped - self._dropped_reported} angular_rate messages dropped "
                             f"(non-finite or |z| > {self._topic_input.max_rate:g} rad/s)")
             self._dropped_reported = dropped
+        overruns = core.overruns
+        if overruns > self._overruns_reported:
+            levels.append("ERROR")
+            messages.append(f"overrun: {overruns - self._overruns_reported} ticks cut short by "
+                            f"the compute budget ({MAX_SUBSTEPS_PER_TICK} RK4 sub-steps per "
+                            f"tick); {core.skipped_time:.3g} s not integrated so far, the output "
+                            f"is not valid")
+            self._overruns_reported = overruns
+        loss = self._loss
+        lost = loss.estimated_lost + loss.middleware_lost
+        if lost > self._lost_reported:
+            levels.append("WARN")
+            messages.append(f"angular_rate input lost: {lost - self._lost_reported} messages "
+                            f"missing (stamp gaps / DDS message_lost)")
+            self._lost_reported = lost
         for err in (self._rebuild_error, self._step_error, self._callback_error):
             if err:
                 levels.append("ERROR")
@@ -457,6 +571,12 @@ class GyroNode(Node):
             ("rate input type", params["rate_input.type"]),
             ("input messages received", self._topic_input.received),
             ("dropped input count", dropped),
+            ("input stamp gaps", loss.gaps),
+            ("input lost (stamp gaps)", loss.estimated_lost),
+            ("input lost (DDS message_lost)", loss.middleware_lost),
+            ("input stamps out of order", loss.out_of_order),
+            ("input unstamped", loss.unstamped),
+            ("input ignored after a type change", self._stale_inputs),
             ("input timeout", bool(timed_out)),
             ("last input age [s]", float(t - last_in) if last_in is not None else "never"),
             ("imu published", self._published),
@@ -465,6 +585,9 @@ class GyroNode(Node):
             ("effective max jump [s]", float(self._steps.max_jump)),
             ("clamped time [s]", float(self._steps.clamped_total)),
             ("parameter changes applied", self._changes_applied),
+            ("overrun ticks", overruns),
+            ("time not integrated (overrun) [s]", float(core.skipped_time)),
+            ("predicted sub-steps per second", float(self._predicted_substeps())),
             ("model rebuilds", self._rebuilds),
             ("last rebuild time [s]", float(self._last_rebuild_s)),
             ("rebuild in progress", self._rebuild is not None),
@@ -472,6 +595,9 @@ class GyroNode(Node):
             ("recording", str(self._recorder.path) if self._recorder is not None else "off"),
         ]
         return level, message, values
+
+    def _predicted_substeps(self) -> float:
+        return model_cost(self._core.model, self._core.params).substeps_per_second
 
     def _sim_time(self) -> bool:
         return bool(self.get_parameter("use_sim_time").value)

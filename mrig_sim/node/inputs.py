@@ -6,6 +6,14 @@ message takes effect at its arrival time (not at the next timer tick), and after
 ``timeout`` seconds without a message the rate drops to zero at exactly ``last + timeout``.
 Non-finite values and ``|z| > max_rate`` are dropped and counted.
 
+:class:`InputLossMonitor` estimates what can be known about rate messages that never arrived:
+gaps in the header stamps of a regularly published input (an interval above 1.5 x the median of
+the recent ones counts ``round(interval / median) - 1`` lost messages), stamps that go back or
+repeat, and the middleware's own count (the subscription's ``message_lost`` QoS event, which
+Fast DDS raises for gaps in a best-effort writer's sequence numbers). What cannot be known: a
+loss at an irregular or bursty publisher, messages lost before the first one or after the last
+one, and messages overwritten in a full queue that DDS does not report.
+
 :class:`ProfileRateInput` gives the segments of a built-in profile (time since the first step),
 split at the profile's breakpoints and ramped linearly within each piece.
 
@@ -50,8 +58,9 @@ class TopicRateInput:
         if not math.isfinite(z) or abs(z) > self.max_rate:
             self.dropped += 1
             self.last_dropped_value = z
+            # repr: the shortest text that round-trips (':g' printed 100.0001 as '100')
             why = "not finite" if not math.isfinite(z) else (
-                f"|z| = {abs(z):g} rad/s exceeds rate_input.max_rate = {self.max_rate:g} rad/s")
+                f"|z| = {abs(z)!r} rad/s exceeds rate_input.max_rate = {self.max_rate!r} rad/s")
             return why
         self._pending.append((float(t), z))
         return None
@@ -107,6 +116,60 @@ class TopicRateInput:
     def current_rate(self, t: float) -> float:
         """The rate that is held at ``t`` (after the last consumed segment)."""
         return 0.0 if self.timed_out(t) else self._rate
+
+
+class InputLossMonitor:
+    """Counters of lost / disordered rate input (see the module docstring)."""
+
+    #: an interval above this many times the median of the recent ones is a gap
+    GAP_FACTOR = 1.5
+    #: number of recent regular intervals kept for the median
+    WINDOW = 32
+    #: intervals needed before gaps are counted
+    MIN_INTERVALS = 8
+
+    def __init__(self) -> None:
+        self.gaps = 0                # stamp gaps seen
+        self.estimated_lost = 0      # messages missing in them
+        self.out_of_order = 0        # stamps that went back or repeated
+        self.unstamped = 0           # messages with a zero stamp (not counted)
+        self.middleware_lost = 0     # message_lost QoS event totals, over every subscription
+        self._base = 0
+        self.restart()
+
+    def restart(self) -> None:
+        """A new subscription: forget the stamps (counters keep their totals)."""
+        self._intervals: deque[int] = deque(maxlen=self.WINDOW)
+        self._last_ns: int | None = None
+        self._base = self.middleware_lost
+
+    def observe(self, stamp_ns: int) -> None:
+        """A message with header stamp ``stamp_ns`` [ns] arrived."""
+        stamp_ns = int(stamp_ns)
+        if stamp_ns <= 0:
+            self.unstamped += 1
+            return
+        last = self._last_ns
+        if last is None:
+            self._last_ns = stamp_ns
+            return
+        step = stamp_ns - last
+        if step <= 0:
+            self.out_of_order += 1
+            return
+        self._last_ns = stamp_ns
+        if len(self._intervals) >= self.MIN_INTERVALS:
+            median = sorted(self._intervals)[len(self._intervals) // 2]
+            if step > self.GAP_FACTOR * median:
+                missing = max(1, round(step / median) - 1)
+                self.gaps += 1
+                self.estimated_lost += missing
+                return
+        self._intervals.append(step)
+
+    def on_message_lost(self, total_count: int) -> None:
+        """The subscription's ``message_lost`` event (``total_count`` since it was created)."""
+        self.middleware_lost = max(self.middleware_lost, self._base + int(total_count))
 
 
 class ProfileRateInput:

@@ -12,7 +12,9 @@ Not ``multiprocessing``: its "spawn" start method re-imports the parent's ``__ma
 the child, so a user script that creates a ``GyroNode`` without an ``if __name__ ==
 "__main__"`` guard would start a second node. The worker here is a plain subprocess speaking
 length-prefixed pickles over its stdin/stdout: request ``(model, params)``, reply
-``("ok", model)`` or ``("error", text)``; it exits at EOF (so it never outlives the node).
+``("ok", model)`` or ``("error", text)``; it exits at EOF, and on Linux it is killed the moment
+the node dies (``prctl(PR_SET_PDEATHSIG, SIGKILL)``, set first thing at start-up), so it never
+outlives a SIGKILLed node by more than the kernel's reaping.
 
 :func:`prepare_model` is what ``GyroCore.prepare`` does (``model.retuned(params)``), as a
 function of the running model, so that it can be sent to another process.
@@ -71,6 +73,7 @@ class _ProcessPool:
     def __init__(self) -> None:
         env = dict(os.environ)
         env["PYTHONUNBUFFERED"] = "1"
+        env[PARENT_PID_ENV] = str(os.getpid())
         self._proc = subprocess.Popen(
             [sys.executable, "-m", "mrig_sim.node.rebuild"], stdin=subprocess.PIPE,
             stdout=subprocess.PIPE, env=env, close_fds=True)
@@ -178,10 +181,37 @@ class Rebuilder:
             self._pool.shutdown(wait=False, cancel_futures=True)
 
 
+#: Linux prctl option: signal to receive when the parent (the thread that started us) dies
+_PR_SET_PDEATHSIG = 1
+#: environment variable with the node's pid (the worker checks it is still its parent)
+PARENT_PID_ENV = "MRIG_SIM_REBUILD_PARENT"
+
+
+def _die_with_parent() -> None:
+    """Exit as soon as the node dies, even by SIGKILL (no EOF wait, no import to finish).
+
+    Linux: ``prctl(PR_SET_PDEATHSIG, SIGKILL)``; the parent may have died before the call, so
+    the parent pid is compared with the one the node passed. Elsewhere the EOF on stdin is the
+    only signal (the worker exits when it reads it).
+    """
+    import ctypes  # noqa: PLC0415
+    import signal  # noqa: PLC0415
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+    except (OSError, AttributeError):
+        return
+    expected = os.environ.get(PARENT_PID_ENV)
+    if expected is not None and os.getppid() != int(expected):
+        os._exit(0)
+
+
 def worker_main() -> int:
     """The worker: serve (model, params) -> model requests from stdin until EOF."""
     import signal  # noqa: PLC0415
 
+    _die_with_parent()
     # Ctrl-C in a terminal reaches the whole process group: the node ends the worker (EOF)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _lower_priority()

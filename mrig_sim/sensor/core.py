@@ -10,6 +10,13 @@
   step, :meth:`GyroCore.sample` reads the sensor output, :meth:`GyroCore.health` classifies it;
 * :meth:`GyroCore.reset` re-initialises the standing wave and zeroes the angle estimate.
 
+Compute budget (:mod:`mrig_sim.dynamics.budget`, :mod:`.budget`): :meth:`GyroCore.check_budget`
+raises ParameterError when the predicted step cost cannot keep real time;
+``advance(..., max_substeps=N)`` caps the RK4 sub-steps of a step: a step cut short is
+``overrun`` (the sample's status until the next sample, Health ERROR, rate variance
+``imu.unmeasured_axis_variance``, and the yaw variance grows by the square of the rotation the
+skipped time carried, until :meth:`reset`).
+
 Noise: white rate noise of density ``noise.angle_random_walk`` [rad/s^0.5] is added to the
 angle estimate as a random walk, from a ``numpy`` generator seeded with ``seed``.
 """
@@ -27,6 +34,7 @@ from mrig_sim.dynamics.stepper import SlowFlowStepper
 from mrig_sim.params import ParameterSet
 from mrig_sim.params.schema import SPECS_BY_NAME
 
+from .budget import check_node_budget
 from .readout import GyroReadout, Health, Reading, assess_health
 
 STRUCTURE_NAMES = frozenset(n for n, s in SPECS_BY_NAME.items() if s.group == "structure")
@@ -48,7 +56,7 @@ class Sample:
     drift: float               # ideal_rate - true_rate [rad/s]
     rate_variance: float       # model variance of the z rate output [(rad/s)^2]
     angle_variance: float      # model variance of the yaw estimate [rad^2]
-    status: str                # stepper status: ok | contact
+    status: str                # stepper status: ok | contact | overrun (budget cut a step)
 
 
 class GyroCore:
@@ -68,6 +76,8 @@ class GyroCore:
         self._drift_ms = 0.0
         self._since_reset = 0.0
         self._last_rate = 0.0
+        self._overrun = False          # a step since the last sample was cut by the budget
+        self._skipped_angle2 = 0.0     # sum of (rotation during skipped time)^2 since reset [rad^2]
 
     # -- parameters ------------------------------------------------------------------------
     @property
@@ -94,6 +104,28 @@ class GyroCore:
 
             parse_profile(str(new["rate_input.profile"]), duration=None)
         return new
+
+    @property
+    def substeps(self) -> int:
+        """RK4 sub-steps integrated so far (the compute budget's unit)."""
+        return self._stepper.substeps
+
+    @property
+    def overruns(self) -> int:
+        """Steps cut short by the compute budget so far."""
+        return self._stepper.overruns
+
+    @property
+    def skipped_time(self) -> float:
+        """Seconds of steps cut short that were not integrated [s]."""
+        return self._stepper.skipped_time
+
+    def check_budget(self, model: GyroModel | None = None,
+                     params: ParameterSet | None = None) -> None:
+        """Raise ParameterError (naming the parameters) when ``model`` under ``params``
+        (default: the running ones) cannot keep real time in the node."""
+        check_node_budget(self._model if model is None else model,
+                          self._params if params is None else params)
 
     @staticmethod
     def needs_rebuild(old: ParameterSet, new: ParameterSet) -> bool:
@@ -125,11 +157,19 @@ class GyroCore:
         self._since_reset = 0.0
         self._drift_ms = 0.0
         self.true_angle = 0.0
+        self._skipped_angle2 = 0.0
 
-    def advance(self, dt: float, rate: float, rate_end: float | None = None) -> str:
-        """Integrate ``dt`` [s] with the true rate ``rate`` [rad/s] (ramped to ``rate_end``)."""
+    def advance(self, dt: float, rate: float, rate_end: float | None = None,
+                max_substeps: int | None = None) -> str:
+        """Integrate ``dt`` [s] with the true rate ``rate`` [rad/s] (ramped to ``rate_end``),
+        with at most ``max_substeps`` RK4 sub-steps (None: unlimited; see the docstring)."""
         r1 = rate if rate_end is None else rate_end
-        status = self._stepper.step(dt, rate, r1)
+        skipped0 = self._stepper.skipped_time
+        status = self._stepper.step(dt, rate, r1, max_substeps)
+        if status == "overrun":
+            self._overrun = True
+            skipped = self._stepper.skipped_time - skipped0
+            self._skipped_angle2 += (max(abs(rate), abs(r1)) * skipped) ** 2
         self.time += dt
         self._since_reset += dt
         self.true_angle += 0.5 * (rate + r1) * dt
@@ -155,16 +195,28 @@ class GyroCore:
         dt_out = 1.0 / float(self._params["publish_rate"])
         rate_var = arw * arw / dt_out + self._drift_ms + VARIANCE_FLOOR
         angle_var = (arw * arw * self._since_reset + self._drift_ms * self._since_reset ** 2
-                     + VARIANCE_FLOOR)
+                     + VARIANCE_FLOOR + self._skipped_angle2)
+        status = self._stepper.status
+        if self._overrun and status == "ok":
+            status = "overrun"
+            rate_var = max(rate_var, float(self._params["imu.unmeasured_axis_variance"]))
+        self._overrun = False
         return Sample(time=self.time, reading=reading, true_rate=rate,
                       true_angle=self.true_angle, ideal_rate=ideal, drift=drift,
                       rate_variance=rate_var, angle_variance=angle_var,
-                      status=self._stepper.status)
+                      status=status)
 
     def _readout_dt(self) -> float:
         return 1.0 / float(self._params["publish_rate"])
 
     def health(self, sample: Sample) -> Health:
-        """OK / WARN / ERROR for a sample (see :func:`~mrig_sim.sensor.readout.assess_health`)."""
-        return assess_health(sample.reading, sample.status, self._model.rest_growth_rate)
+        """OK / WARN / ERROR for a sample (see :func:`~mrig_sim.sensor.readout.assess_health`);
+        ERROR ``overrun`` when the compute budget cut a step short."""
+        health = assess_health(sample.reading, sample.status, self._model.rest_growth_rate)
+        if sample.status != "overrun":
+            return health
+        return Health("ERROR", (f"overrun: the compute budget cut integration steps short "
+                                f"({self.overruns} so far, {self.skipped_time:.3g} s not "
+                                f"integrated); the output is not valid (see README, Compute "
+                                f"budget)",) + tuple(health.messages))
 
