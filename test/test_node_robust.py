@@ -174,13 +174,15 @@ def test_model_that_cannot_be_built_is_rejected_or_reported(tmp_path):
             assert name in res[0].reason, res[0].reason
             print(f"{name}=1e-300 -> {res[0].reason}")
         assert probe.get(["material.youngs_modulus"]) == [170e9]
+        # (rclpy 7.1.6 replaces the reason of a successful result by '': the answer cannot
+        # say 'pending'; the pending change shows in /diagnostics and the failure follows)
         res = probe.set({"geometry.inner_radius": 1e-300})[0]
-        assert res.successful and res.reason.startswith("accepted, pending"), res.reason
+        assert res.successful
         level, message, _ = probe.wait_diagnostics(
             lambda lv, m, kv: lv == "ERROR" and "geometry.inner_radius" in m, 10.0)
         assert level == "ERROR" and "reverted" in message, message
         assert probe.get(["geometry.inner_radius"]) == [210e-6]
-        print(f"inner_radius=1e-300 -> '{res.reason}', then: {message}")
+        print(f"inner_radius=1e-300 -> successful, then: {message}")
         # the ERROR stays until the next good model (here: a good structure change) or reset
         res = probe.set({"geometry.inner_radius": 200e-6})[0]
         assert res.successful
@@ -250,14 +252,17 @@ def test_lost_input_is_counted_from_stamp_gaps(tmp_path):
         msg = Vector3Stamped()
         msg.vector.z = 0.1
         base = time.time_ns()
-        withheld = 0
+        withheld = sent = 0
         for i in range(400):
             if i % 10 == 9 and i > 20:
-                withheld += 1
+                # the last one (i = 399) has no successor: a loss after the last message
+                # cannot be known (README), so it is not expected in the count
+                withheld += i < 399
                 continue
             t = base + i * 5_000_000
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, 1_000_000_000)
             pub.publish(msg)
+            sent += 1
             time.sleep(0.005)
         for back in (1, 2):         # two stamps that go back
             t = base + (400 - 10 * back) * 5_000_000
@@ -270,7 +275,7 @@ def test_lost_input_is_counted_from_stamp_gaps(tmp_path):
         print(f"withheld {withheld}, received {received}, counted lost {lost}, DDS "
               f"message_lost {kv['input lost (DDS message_lost)']}")
         # best effort on loopback can lose a few of its own: each is counted as well
-        assert lost == withheld + (400 - withheld - (received - 2))
+        assert lost == withheld + (sent - (received - 2))
         assert int(kv["input stamps out of order"]) == 2
 
 
@@ -308,7 +313,17 @@ def test_seeded_parameter_fuzz(tmp_path):
     with RunningNode(tmp_path, values, topics=("imu", "rate", "diagnostics")) as run:
         probe = run.probe
         names = [s.name for s in ALL_SPECS]
+        structure = {s.name for s in ALL_SPECS if s.group == "structure"}
         counts = {"accepted": 0, "rejected": 0}
+
+        def settle():
+            for _ in range(10):
+                probe.wait_for("diagnostics", 1, 3.0)
+                kv = probe.diagnostics()[2]
+                if kv.get("rebuild in progress") == "false" and \
+                        kv.get("pending parameter change") == "none":
+                    return
+            raise AssertionError(f"rebuild did not settle: {kv}")
         for i in range(200):
             k = rng.choice([1, 1, 2, 3])
             chosen = {s.name: value_for(s) for s in rng.sample(specs, k)}
@@ -322,18 +337,25 @@ def test_seeded_parameter_fuzz(tmp_path):
                 if not res.successful:
                     assert res.reason, chosen
                     assert probe.get(names) == before, (chosen, res.reason)
+                accepted = res.successful
             else:
-                for r in probe.set(chosen, timeout=5.0):
+                results = probe.set(chosen, timeout=5.0)
+                for r in results:
                     counts["accepted" if r.successful else "rejected"] += 1
+                accepted = any(r.successful for r in results)
+            if accepted and any(n in structure for n in chosen):
+                settle()       # a rebuild may still fail and revert: not part of the next check
             assert run.proc.alive(), (i, chosen, run.output()[-3000:])
             if i % 20 == 19:                 # back to a sane set now and then
                 probe.set({"excitation.detuning_mode": "tongue_center",
                            "integration.max_step": 2.5e-4, "publish_rate": 100.0,
                            "rate_input.source": "topic"}, atomically=True)
-        probe.set({"publish_rate": 100.0})
+        res = probe.set({"publish_rate": 100.0, "integration.max_step": 2.5e-4},
+                        atomically=True)
+        assert res.successful, res.reason
         assert probe.wait_for("imu", 20, 10.0)
         t0 = time.monotonic()
-        assert probe.get(["publish_rate"]) == [100.0]
+        assert probe.get(["publish_rate"]) == [100.0], run.output()[-6000:]
         assert time.monotonic() - t0 < 1.0
         assert run.proc.alive()
         imus = [m for _, m in probe.messages["imu"]]
@@ -344,7 +366,9 @@ def test_seeded_parameter_fuzz(tmp_path):
         for _, m in probe.messages["rate"]:
             assert all(math.isfinite(v) for v in (m.vector.x, m.vector.y, m.vector.z))
         stamps = [stamp_seconds(m) for m in imus]
+        recv = np.array([t for t, _ in probe.messages["imu"]])
         print(f"fuzz: {counts}, {len(imus)} imu, all finite; stamp span "
-              f"{stamps[-1] - stamps[0]:.1f} s")
+              f"{stamps[-1] - stamps[0]:.1f} s, receive span {recv[-1] - recv[0]:.1f} s, "
+              f"max receive gap {np.diff(recv).max():.2f} s")
         assert counts["accepted"] > 20 and counts["rejected"] > 20
     assert "Traceback" not in run.output(), run.output()[-3000:]

@@ -46,7 +46,7 @@ from mrig_sim.dynamics.budget import MAX_SUBSTEPS_PER_TICK
 from mrig_sim.params.values import NODE_NAME
 from mrig_sim.recording import RecordingError
 from mrig_sim.sensor.budget import model_cost, structure_precheck
-from mrig_sim.sensor.core import GyroCore
+from mrig_sim.sensor.core import STRUCTURE_NAMES, GyroCore
 from mrig_sim.sensor.errors import ProfileError
 from mrig_sim.sensor.profiles import parse_profile
 
@@ -126,6 +126,8 @@ class GyroNode(Node):
         self._core.check_budget()      # ParameterError (exit 2) when it cannot keep real time
         self._target = params          # latest accepted parameter set
         self._prepared = None          # (params, model) built by the on-set callback
+        self._pending_note = ""        # the accepted structure change being rebuilt
+        self._reverting = False
         self._applied = params         # what the core runs with
         self._rebuild = None           # (params, future, t_start) of a structure change
         self._rebuilder = Rebuilder()
@@ -362,6 +364,8 @@ class GyroNode(Node):
 
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """Validate the whole request (atomic); side effects only when it is accepted."""
+        if self._reverting:            # _rebuild_failed puts the running values back
+            return SetParametersResult(successful=True)
         if self._pre_reject is not None:
             reason, self._pre_reject = self._pre_reject, None
             return SetParametersResult(successful=False, reason=reason)
@@ -397,6 +401,9 @@ class GyroNode(Node):
                                                                   for p in parameters})
         if old["recording.enabled"] and not new["recording.enabled"]:
             self._close_recording()
+        if pending:
+            self.get_logger().info(pending)
+            self._pending_note = pending
         return SetParametersResult(successful=True, reason=pending)
 
     def _model_rule(self, new: ParameterSet) -> tuple[str, str]:
@@ -411,8 +418,13 @@ class GyroNode(Node):
             why = structure_precheck(core.model, core.params, new)
             if why:
                 return "", why
-            return (f"{PENDING_NOTE}: the model is rebuilt off the publishing thread; if the "
-                    f"rebuild fails the change is reverted and /diagnostics reports ERROR"), ""
+            # rclpy (7.1.6) answers a successful request with reason '' whatever the callback
+            # says: the pending state is shown in /diagnostics ("pending parameter change")
+            # and in the log, a failure by an ERROR there and the revert on /parameter_events
+            names = ", ".join(sorted(core.params.changed_names(new) & STRUCTURE_NAMES))
+            return (f"{PENDING_NOTE}: {names}: the model is rebuilt off the publishing thread; "
+                    f"if the rebuild fails the change is reverted and /diagnostics reports "
+                    f"ERROR"), ""
         changed = core.params.changed_names(new)
         model_names = changed - NODE_ONLY_NAMES
         if not (model_names or changed & COST_NODE_NAMES):
@@ -496,16 +508,30 @@ class GyroNode(Node):
             self._setup_input(new)
 
     def _rebuild_failed(self, params, exc: Exception) -> None:
-        """A structure change could not be solved: keep running, revert the parameters."""
-        applied = self._applied
-        names = sorted(applied.changed_names(params))
-        self._rebuild_error = (f"parameter change {', '.join(f'{n}={params[n]!r}' for n in names)}"
+        """A structure change could not be solved: keep running, revert the parameters.
+
+        Reverted are the values of ``params`` (the set the failed rebuild was for) that are
+        still the latest accepted ones; changes accepted after it (other names, or a newer
+        value of the same name) stay."""
+        applied, target = self._applied, self._target
+        failed = sorted(applied.changed_names(params))
+        names = [n for n in failed if target[n] == params[n]]
+        try:
+            new_target = target.updated({n: applied[n] for n in names})
+        except ParameterError:
+            new_target = applied
+            names = sorted(applied.changed_names(target))
+        self._rebuild_error = (f"parameter change {', '.join(f'{n}={params[n]!r}' for n in failed)}"
                                f" not applied and reverted (model rebuild failed: {exc})")
         self.get_logger().error(self._rebuild_error)
-        revert = [Parameter(n, value=applied[n]) for n in names]
-        self._target = applied
-        if revert:
-            self.set_parameters(revert)
+        self._target = new_target
+        self._pending_note = ""
+        if names:
+            self._reverting = True
+            try:
+                self.set_parameters([Parameter(n, value=applied[n]) for n in names])
+            finally:
+                self._reverting = False
 
     # -- service -----------------------------------------------------------------------------
     def _on_reset(self, request, response):
@@ -591,6 +617,8 @@ class GyroNode(Node):
             ("model rebuilds", self._rebuilds),
             ("last rebuild time [s]", float(self._last_rebuild_s)),
             ("rebuild in progress", self._rebuild is not None),
+            ("pending parameter change", self._pending_note if self._rebuild is not None
+             or self._target is not self._applied else "none"),
             ("rebuild worker", self._rebuilder.kind),
             ("recording", str(self._recorder.path) if self._recorder is not None else "off"),
         ]
