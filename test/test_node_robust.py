@@ -372,3 +372,38 @@ def test_seeded_parameter_fuzz(tmp_path):
               f"max receive gap {np.diff(recv).max():.2f} s")
         assert counts["accepted"] > 20 and counts["rejected"] > 20
     assert "Traceback" not in run.output(), run.output()[-3000:]
+
+
+def test_analyze_angle_error_of_an_ideal_node_bag_with_topic_input(tmp_path):
+    """Item 6: a node bag of the ideal disk driven through the angular_rate topic (rate changes
+    at arbitrary times between ticks): analyze reports an angle error below 1e-6 rad. The old
+    rule (recorded rate held over each sample interval) reported -6.6e-4 rad on such bags; the
+    replay of the recorded input integrates what the node integrated (the model's own angle
+    error on the ideal disk is ~1e-12 rad)."""
+    from mrig_sim.analysis.analyze import analyze
+    from mrig_sim.analysis.bagdata import read_bag
+
+    bag = tmp_path / "topic_bag"
+    values = {"publish_rate": 100.0, "recording.enabled": True, "recording.path": str(bag),
+              "time.max_jump": 1.0}
+    rates = [0.0, 0.8, 0.8, -0.5, 1.3, 1.3, 0.2, -1.1, -1.1, 0.0]
+    with RunningNode(tmp_path, values, topics=("imu",)) as run:
+        pub = run.probe.publisher(Vector3Stamped, "angular_rate")
+        assert run.probe.wait_until(lambda: pub.get_subscription_count() > 0, 10.0)
+        msg = Vector3Stamped()
+        for i in range(90):                       # ~37 Hz, never in phase with the 100 Hz ticks
+            msg.vector.z = rates[(i // 9) % len(rates)]
+            msg.header.stamp = run.probe.node.get_clock().now().to_msg()
+            pub.publish(msg)
+            time.sleep(0.027)
+        assert run.proc.stop(signal.SIGINT, timeout=15.0) == 0, run.output()
+    data = read_bag(bag)
+    rep = analyze(data).report
+    s = rep["summary"]
+    print(f"rule: {s['true_angle_rule']}; final true angle {s['final_true_angle_rad']:+.6f} "
+          f"rad, max |angle error| {s['max_abs_angle_error_rad']:.2e} rad")
+    assert s["true_angle_rule"].startswith("recorded angular_rate input replayed")
+    assert abs(s["final_true_angle_rad"]) > 0.2     # the body really turned
+    assert s["max_abs_angle_error_rad"] < 1e-6
+    for seg in rep["segments"]:
+        assert abs(seg["angle_error_rad"]) < 1e-6, seg

@@ -36,7 +36,9 @@ tens of ms, while segments are normally seconds long):
 The **true angle** is the integral of the true rate the model was driven with.  When the bag
 says it ran a built-in profile (batch: custom_data ``rate_profile``; node:
 ``rate_input.source: profile``, not changed during the run) it is integrated exactly as the
-model's step does (split at the profile's breakpoints, time from the first sample); otherwise
+model's step does (split at the profile's breakpoints, time from the first sample); a node
+bag with topic input replays the recorded ``angular_rate`` messages (arrival times, hold,
+timeout, drops) through the node's own input class (:mod:`.input_replay`: exact); otherwise
 the recorded rate of each sample is held over the interval ending at it (exact for a
 piecewise-constant input on the output grid; a change inside an interval costs at most
 |delta rate| x interval).
@@ -200,6 +202,11 @@ def true_angle(data: BagData) -> tuple[np.ndarray, str]:
             inc[k] = sum(0.5 * (r0 + r1) * (b - a) for a, b, r0, r1
                          in src.segments(float(t[k - 1]), float(t[k])))
         return np.cumsum(inc), f"profile {profile.spec}"
+    from .input_replay import replayed_true_angle  # noqa: PLC0415
+
+    replayed = replayed_true_angle(data)
+    if replayed is not None:
+        return replayed, "recorded angular_rate input replayed as the node integrates it"
     inc = np.zeros(len(t))
     inc[1:] = data.true_rate[1:] * np.diff(t)
     return np.cumsum(inc), "recorded rate held over each interval"
