@@ -102,3 +102,26 @@ def test_slow_publish_rate_is_not_clamped(node):
     assert node.published_count >= 5
     assert node._steps.clamped_count == 0
     assert node.core.time == pytest.approx(0.1 * (node.published_count - 1), rel=0.2)
+
+
+def test_overrun_degrades_visibly_and_keeps_time(node, monkeypatch):
+    """The hard cap of the compute budget (issue 14 item 2): with a cap of 5 sub-steps per tick
+    (the default model needs 40 per 10 ms tick) every tick overruns: the node keeps publishing,
+    its time keeps pace with the clock, /diagnostics says ERROR 'overrun', the rate variance is
+    the 'not measured' one."""
+    monkeypatch.setattr(gyro_node, "MAX_SUBSTEPS_PER_TICK", 5)
+    node.spin(0.1)
+    t0, count = node.core.time, node.published_count
+    start = time.monotonic()
+    node.spin(1.0)
+    elapsed = time.monotonic() - start
+    assert node.published_count > count + 50
+    assert node.core.time - t0 == pytest.approx(elapsed, abs=0.1)
+    assert node.core.overruns > 50
+    assert node.core.skipped_time > 0.5 * elapsed
+    level, message, values = node.diagnostic_status()
+    assert level == "ERROR" and "overrun" in message, message
+    assert dict(values)["overrun ticks"] == node.core.overruns
+    sample = node._last_sample
+    assert sample.status == "overrun"
+    assert sample.rate_variance >= float(node.core.params["imu.unmeasured_axis_variance"])

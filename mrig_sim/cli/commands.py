@@ -167,6 +167,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     if getattr(args, "seed", None) is not None:
         args.assignments = [*args.assignments, f"seed={args.seed}"]
+    if args.model == "averaged":        # the compute budget (README): warn before a slow run
+        from mrig_sim.sensor.run import batch_cost_warning  # noqa: PLC0415
+
+        warning = batch_cost_warning(_params(args), args.duration,
+                                     parse_profile(args.rate_profile, args.duration))
+        if warning:
+            print(f"mrig-sim simulate: {warning}", file=sys.stderr)
     if getattr(args, "out", None):
         from .analysis_commands import simulate_to_bag  # noqa: PLC0415
 

@@ -40,6 +40,8 @@ MAX_SUBSTEPS_PER_TICK = 50_000
 SUBSTEP_COST_S = 5.5e-6
 #: the batch tool warns when a run is predicted to take longer than this x its simulated time
 BATCH_SLOWDOWN_WARNING = 100.0
+#: the batch tool refuses a run predicted to take longer than this [s] of wall time (~28 h)
+BATCH_REFUSE_WALL_S = 1e5
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,11 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from mrig_sim.dynamics.analytic import free_precession_rate, instantaneous_precession_rate
+from mrig_sim.dynamics.budget import (
+    BATCH_REFUSE_WALL_S,
+    BATCH_SLOWDOWN_WARNING,
+    predicted_step_cost,
+)
 from mrig_sim.dynamics.model import GyroModel
 from mrig_sim.dynamics.stepper import SlowFlowStepper
 
@@ -27,6 +32,38 @@ from .readout import DECAYED_AMPLITUDE, readout_arrays
 
 #: fraction of the last constant-rate segment skipped before fitting the precession rate
 SETTLE_FRACTION = 0.5
+
+
+def batch_cost_warning(params: Mapping[str, object], duration: float,
+                       profile: RateProfile | None = None) -> str:
+    """The batch form of the node's compute budget: '' or a warning when the averaged run is
+    predicted to take more than BATCH_SLOWDOWN_WARNING x its simulated time.
+
+    Raises ValueError (exit 2) when the run would take more than BATCH_REFUSE_WALL_S
+    (e.g. ``resonator.quality_factor = 1e-300``: ~1e302 s). The prediction is the node's
+    (:func:`~mrig_sim.dynamics.budget.predicted_step_cost` at the initial standing wave and
+    the profile's largest |rate|) times the measured cost of one sub-step.
+    """
+    gyro = GyroModel.from_parameters(params)
+    max_rate = 0.0
+    if profile is not None:
+        grid = np.linspace(0.0, duration, 2001)
+        max_rate = float(np.max(np.abs([profile.rate(float(t)) for t in grid])))
+    cost = predicted_step_cost(gyro.flow, gyro.initial_state(), gyro.max_step, max_rate)
+    factor = cost.wall_factor()
+    cause = ("integration.max_step" if cost.limited_by == "max_step" else
+             f"the slow flow's stiffness {cost.rho:.3g} 1/s (excitation.detuning, "
+             f"resonator.quality_factor, voltages)")
+    if not math.isfinite(factor) or factor * duration > BATCH_REFUSE_WALL_S:
+        raise ValueError(f"this run would take ~{factor * duration:.3g} s of wall time "
+                         f"({cost.substeps_per_second:.3g} RK4 sub-steps per simulated second, "
+                         f"set by {cause}): refused (limit {BATCH_REFUSE_WALL_S:g} s)")
+    if factor <= BATCH_SLOWDOWN_WARNING:
+        return ""
+    return (f"warning: this run is predicted to take ~{factor * duration:.3g} s of wall time "
+            f"for {duration:g} s simulated ({factor:.3g} x; {cost.substeps_per_second:.3g} "
+            f"RK4 sub-steps per simulated second, set by {cause}); the node would reject "
+            f"these parameters (compute budget)")
 
 
 @dataclass
