@@ -17,7 +17,15 @@ request, nothing changes) and returns the :class:`~mrig_sim.params.ParameterErro
 (which names the parameter and its range) as the reason. Out-of-range, NaN and wrong-typed values
 are caught before rclpy's own descriptor checks by a pre-set callback with the same validation
 (so every reason names the parameter and its range); integers given for float parameters are
-converted; unknown names are refused by rclpy itself (undeclared parameter).
+converted; unknown and empty names are refused with a reason naming them. A change is checked
+against the compute budget before the answer, a structure change is pre-checked by scaling and
+then built in the worker (:mod:`.parameter_rules`). The ``angular_rate`` subscription lives in
+:mod:`.rate_subscription`.
+
+Compute budget (:mod:`mrig_sim.dynamics.budget`): a tick integrates at most
+``MAX_SUBSTEPS_PER_TICK`` RK4 sub-steps; a tick that needs more is cut short (``overrun``:
+ERROR in /diagnostics, the 'not measured' rate variance, time still advances), so that the
+parameter services and SIGINT are never blocked for more than ~0.3 s.
 
 Service ``~/reset`` (std_srvs/Trigger): re-initialise the standing wave and zero the angle.
 """
@@ -26,10 +34,8 @@ from __future__ import annotations
 
 import time
 
-import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
@@ -45,14 +51,15 @@ from mrig_sim.params import (
 from mrig_sim.dynamics.budget import MAX_SUBSTEPS_PER_TICK
 from mrig_sim.params.values import NODE_NAME
 from mrig_sim.recording import RecordingError
-from mrig_sim.sensor.budget import model_cost, structure_precheck
-from mrig_sim.sensor.core import STRUCTURE_NAMES, GyroCore
+from mrig_sim.sensor.budget import model_cost
+from mrig_sim.sensor.core import GyroCore
 from mrig_sim.sensor.errors import ProfileError
 from mrig_sim.sensor.profiles import parse_profile
 
-from .inputs import InputLossMonitor, ProfileRateInput, StepClock, TopicRateInput
+from .parameter_rules import ParameterRules
+from .rate_subscription import RateSubscription
+from .inputs import InputLossMonitor, StepClock, TopicRateInput
 from .messages import (
-    RATE_INPUT_TYPES,
     TOPICS,
     SampleMessages,
     diagnostics_message,
@@ -64,22 +71,6 @@ from .rebuild import Rebuilder, RebuildWorkerError
 from .recorder import NodeRecorder
 
 _THROTTLE = 2.0  # s between repeated warnings of one kind
-_RESUBSCRIBE_DELAY = 0.05  # s between destroying the angular_rate subscription and a new one
-
-
-#: first words of the reason of an accepted structure change (the answer before the rebuild)
-PENDING_NOTE = "accepted, pending"
-#: node parameters that do not change the model
-NODE_ONLY_NAMES = frozenset(n for n, s in SPECS_BY_NAME.items() if s.group == "node")
-#: node parameters that enter the predicted step cost
-COST_NODE_NAMES = frozenset({"publish_rate", "rate_input.max_rate"})
-
-
-def unknown_names_reason(names: list[str]) -> str:
-    """The rejection of a request naming parameters the node does not have."""
-    shown = ", ".join("'' (the empty name)" if not n else repr(n) for n in names)
-    return (f"unknown parameter{'s' if len(names) > 1 else ''} {shown}: not declared by "
-            f"mrig_gyro ('mrig-sim params' lists the names); nothing was changed")
 
 
 def _period(params) -> float:
@@ -100,7 +91,7 @@ def _max_jump(params, sim_time: bool = True) -> float:
     return limit if sim_time else max(limit, WALL_CLOCK_MAX_JUMP)
 
 
-class GyroNode(Node):
+class GyroNode(RateSubscription, ParameterRules, Node):
     """The ``mrig_gyro`` node (see the module docstring). Raises ParameterError / ProfileError
     from the constructor when the start parameters are invalid."""
 
@@ -202,69 +193,6 @@ class GyroNode(Node):
         return self._published
 
     # -- input -------------------------------------------------------------------------------
-    def _setup_input(self, params) -> None:
-        """(Re)configure the rate source for ``params`` (subscription only in topic mode)."""
-        self._topic_input.timeout = float(params["rate_input.timeout"])
-        self._topic_input.max_rate = float(params["rate_input.max_rate"])
-        if params["rate_input.source"] == "profile":
-            profile = parse_profile(str(params["rate_input.profile"]), duration=None)
-            self._profile_input = ProfileRateInput(profile, self._origin)
-            self._want_input = None
-        else:
-            self._profile_input = None
-            self._want_input = RATE_INPUT_TYPES[str(params["rate_input.type"])]
-        if self._sub is not None and self._input_type is not self._want_input:
-            self.destroy_subscription(self._sub)
-            self._sub, self._input_type = None, None
-            # created a little later, once the executor has let go of the old one
-            self._input_retry_at = time.monotonic() + _RESUBSCRIBE_DELAY
-            return
-        self._ensure_input()
-
-    def _ensure_input(self) -> None:
-        """Create the wanted subscription if it is missing. A destroyed subscription of another
-        type on the same topic may linger until the executor lets go of it (DDS refuses two
-        types on one topic name in a participant): then this is retried at the next step."""
-        kind = self._want_input
-        if kind is None or self._sub is not None or time.monotonic() < self._input_retry_at:
-            return
-        try:
-            # the callback is bound to its own type: a message still queued on a destroyed
-            # subscription of another type is recognised (and ignored), never misread
-            self._sub = self.create_subscription(
-                kind.spec.msg_class, kind.spec.name,
-                lambda msg, kind=kind: self._on_rate(msg, kind), kind.spec.rclpy_qos(),
-                event_callbacks=SubscriptionEventCallbacks(
-                    message_lost=lambda info, kind=kind: self._on_message_lost(info, kind)))
-        except Exception as exc:  # noqa: BLE001  (rclpy raises RCLError; retried next step)
-            self.get_logger().info(f"angular_rate subscription ({kind.key}) not ready yet: "
-                                   f"{exc}; retrying", throttle_duration_sec=_THROTTLE)
-            self._input_retry_at = time.monotonic() + _RESUBSCRIBE_DELAY
-            return
-        self._input_type = kind
-        self._loss.restart()
-        if getattr(self, "_recorder", None) is not None:
-            self._recorder.set_input(self._sub.topic_name, kind.spec)
-
-    def _on_rate(self, msg, kind) -> None:
-        if kind is not self._input_type or self._profile_input is not None:
-            self._stale_inputs += 1     # queued before a rate_input change: not the input now
-            return
-        stamp = msg.header.stamp
-        self._loss.observe(stamp.sec * 1_000_000_000 + stamp.nanosec)
-        t_ns = self.get_clock().now().nanoseconds
-        if self._recorder is not None:
-            self._recorder.write_input(msg, t_ns)
-        why = self._topic_input.offer(self._steps.seconds(t_ns), kind.rate_of(msg))
-        if why is not None:
-            self.get_logger().warning(
-                f"dropped an angular_rate message: {why} ({self._topic_input.dropped} dropped "
-                f"so far)", throttle_duration_sec=_THROTTLE)
-
-    def _on_message_lost(self, info, kind) -> None:
-        if kind is self._input_type:
-            self._loss.on_message_lost(info.total_count)
-
     # -- the step ----------------------------------------------------------------------------
     def _on_step(self) -> None:
         now_ns = self.get_clock().now().nanoseconds
@@ -324,44 +252,6 @@ class GyroNode(Node):
         self._published += 1
 
     # -- parameters --------------------------------------------------------------------------
-    def _pre_set_parameters(self, parameters: list[Parameter]) -> list[Parameter]:
-        """Per-value checks with the schema's messages, before rclpy's descriptor checks.
-
-        rclpy would refuse a wrong type with a reason that does not name the parameter and a
-        NaN / out-of-range value with its own wording; here every schema value is checked by
-        :func:`mrig_sim.params.validate_value` first. An invalid value is replaced by the
-        current one (so that rclpy's checks pass) and the reason is kept for the on-set
-        callback, which then rejects the whole request with it. Integers for float parameters
-        become doubles (``ros2 param set /mrig_gyro excitation.dc_voltage 12`` works).
-        A request naming an undeclared parameter (or the empty name, which rclpy 7.1.6 would
-        accept and declare) is rejected here with a reason that names it: the request is
-        replaced by a no-op (``publish_rate`` at its current value) that the on-set callback
-        then refuses, so nothing changes. (rclpy's own refusal says ``Invalid access to
-        undeclared parameter(s): []``, without the name.)
-        """
-        self._pre_reject = None
-        unknown = [p.name for p in parameters if not p.name or not self.has_parameter(p.name)]
-        if unknown:
-            self._pre_reject = unknown_names_reason(unknown)
-            return [Parameter("publish_rate", value=self.get_parameter("publish_rate").value)]
-        out = []
-        for p in parameters:
-            spec = SPECS_BY_NAME.get(p.name)
-            if spec is None:
-                out.append(p)
-                continue
-            try:
-                value = validate_value(spec, p.value)
-            except ParameterError as exc:
-                if self._pre_reject is None:
-                    self._pre_reject = str(exc)
-                out.append(Parameter(p.name, value=self.get_parameter(p.name).value))
-                continue
-            if spec.kind == "float" and p.type_ != Parameter.Type.DOUBLE:
-                p = Parameter(p.name, value=float(value))
-            out.append(p)
-        return out
-
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """Validate the whole request (atomic); side effects only when it is accepted."""
         if self._reverting:            # _rebuild_failed puts the running values back
@@ -405,39 +295,6 @@ class GyroNode(Node):
             self.get_logger().info(pending)
             self._pending_note = pending
         return SetParametersResult(successful=True, reason=pending)
-
-    def _model_rule(self, new: ParameterSet) -> tuple[str, str]:
-        """(pending note, rejection reason) of a model change to ``new``, checked before the
-        answer: a change the running eigen-solution covers is built here (~2 ms) and must keep
-        the compute budget; a structure change is pre-checked by scaling
-        (:func:`~mrig_sim.sensor.budget.structure_precheck`) and then built in the worker:
-        the answer says it is pending, and a failure is reported (ERROR in /diagnostics, an
-        error log, the parameters reverted on /parameter_events)."""
-        core = self._core
-        if core.needs_rebuild(core.params, new):
-            why = structure_precheck(core.model, core.params, new)
-            if why:
-                return "", why
-            # rclpy (7.1.6) answers a successful request with reason '' whatever the callback
-            # says: the pending state is shown in /diagnostics ("pending parameter change")
-            # and in the log, a failure by an ERROR there and the revert on /parameter_events
-            names = ", ".join(sorted(core.params.changed_names(new) & STRUCTURE_NAMES))
-            return (f"{PENDING_NOTE}: {names}: the model is rebuilt off the publishing thread; "
-                    f"if the rebuild fails the change is reverted and /diagnostics reports "
-                    f"ERROR"), ""
-        changed = core.params.changed_names(new)
-        model_names = changed - NODE_ONLY_NAMES
-        if not (model_names or changed & COST_NODE_NAMES):
-            return "", ""
-        try:
-            model = core.prepare(new) if model_names else core.model
-            core.check_budget(model, new)
-        except ParameterError as exc:
-            return "", str(exc)
-        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-            return "", f"{', '.join(sorted(changed))}: {exc}"
-        self._prepared = (new, model)
-        return "", ""
 
     def _recording_rule(self, old, new) -> str:
         if not (old["recording.enabled"] and new["recording.enabled"]):
@@ -506,32 +363,6 @@ class GyroNode(Node):
         if changed & {"rate_input.source", "rate_input.type", "rate_input.profile",
                       "rate_input.timeout", "rate_input.max_rate"}:
             self._setup_input(new)
-
-    def _rebuild_failed(self, params, exc: Exception) -> None:
-        """A structure change could not be solved: keep running, revert the parameters.
-
-        Reverted are the values of ``params`` (the set the failed rebuild was for) that are
-        still the latest accepted ones; changes accepted after it (other names, or a newer
-        value of the same name) stay."""
-        applied, target = self._applied, self._target
-        failed = sorted(applied.changed_names(params))
-        names = [n for n in failed if target[n] == params[n]]
-        try:
-            new_target = target.updated({n: applied[n] for n in names})
-        except ParameterError:
-            new_target = applied
-            names = sorted(applied.changed_names(target))
-        self._rebuild_error = (f"parameter change {', '.join(f'{n}={params[n]!r}' for n in failed)}"
-                               f" not applied and reverted (model rebuild failed: {exc})")
-        self.get_logger().error(self._rebuild_error)
-        self._target = new_target
-        self._pending_note = ""
-        if names:
-            self._reverting = True
-            try:
-                self.set_parameters([Parameter(n, value=applied[n]) for n in names])
-            finally:
-                self._reverting = False
 
     # -- service -----------------------------------------------------------------------------
     def _on_reset(self, request, response):
