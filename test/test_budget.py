@@ -29,10 +29,11 @@ FREEZING = [
      ["excitation.detuning=0.1", "excitation.detuning_mode='fixed'"]),
     ({"excitation.detuning_mode": "fixed", "excitation.detuning": 0.01},
      ["excitation.detuning=0.01"]),
-    ({"integration.max_step": 1e-6}, ["integration.max_step=1e-06", ">= 1e-05 s"]),
+    ({"integration.max_step": 1e-6}, ["integration.max_step=1e-06", ">= 2e-05 s"]),
+    ({"integration.max_step": 1.5e-5}, ["integration.max_step=1.5e-05"]),
     ({"integration.max_step": 1e-7}, ["integration.max_step=1e-07"]),
     ({"resonator.quality_factor": 1e-300}, ["resonator.quality_factor=1e-300"]),
-    ({"publish_rate": 1.0, "integration.max_step": 1.5e-5}, ["publish_rate=1.0", "per tick"]),
+    ({"publish_rate": 1.0, "integration.max_step": 3e-5}, ["publish_rate=1.0", "per tick"]),
 ]
 
 
@@ -59,7 +60,7 @@ def test_freezing_values_are_rejected_with_the_names(updates, words):
 def test_default_and_paper_sets_keep_the_budget():
     for updates in ({}, {"excitation.detuning_mode": "fixed", "excitation.detuning": -6.5e-4},
                     {"publish_rate": 5000.0}, {"publish_rate": 1.0},
-                    {"integration.max_step": 1e-5, "publish_rate": 10.0}):
+                    {"integration.max_step": 2.5e-5, "publish_rate": 10.0}):
         params = BASE.updated(updates)
         check_node_budget(MODEL.retuned(params), params)
 
@@ -171,4 +172,4 @@ def test_batch_warns_of_a_slow_run_and_refuses_an_endless_one(capsys):
     assert "refused" in err and "resonator.quality_factor" in err, err
     assert main(args) == 0
     assert "warning" not in capsys.readouterr().err
-    assert NODE_SUBSTEPS_PER_SECOND * 5.5e-6 < 1.0          # the node rule is real time
+    assert NODE_SUBSTEPS_PER_SECOND * 16e-6 < 1.0   # real time even at the loaded cost

@@ -30,13 +30,15 @@ from .stepper import STABILITY_FRACTION
 
 #: factor on the Jacobian's 2-norm in the stiffness bound rho; the stepper's
 RHO_MARGIN = 1.25
-#: node rule: at most this many RK4 sub-steps per simulated second (~0.55 s of one core at the
-#: ~5.5 us per sub-step measured by bench/bench_dynamics.py: real time with room for publishing)
-NODE_SUBSTEPS_PER_SECOND = 100_000
-#: hard cap of sub-steps in one node tick (~0.3 s): parameter services and SIGINT wait at most
-#: this long; a 10 s wall-clock stall at the default max_step (40 000 sub-steps) still fits
-MAX_SUBSTEPS_PER_TICK = 50_000
-#: wall time of one sub-step [s] used to predict the batch run time (measured, see above)
+#: node rule: at most this many RK4 sub-steps per simulated second. One sub-step costs 5.5 us
+#: on an idle core and up to ~16 us on this shared, loaded 2-core machine
+#: (bench/bench_budget.py): 28-80 % of one core, so the node keeps real time with room to publish
+NODE_SUBSTEPS_PER_SECOND = 50_000
+#: hard cap of sub-steps in one node tick (0.1 s idle, ~0.3 s loaded; bench/bench_budget.py):
+#: parameter services and SIGINT wait at most this long. At the default max_step a wall-clock
+#: stall up to 5 s (20 000 sub-steps) is still integrated in full; a longer one overruns
+MAX_SUBSTEPS_PER_TICK = 20_000
+#: wall time of one sub-step [s] used to predict the batch run time (idle core, see above)
 SUBSTEP_COST_S = 5.5e-6
 #: the batch tool warns when a run is predicted to take longer than this x its simulated time
 BATCH_SLOWDOWN_WARNING = 100.0
