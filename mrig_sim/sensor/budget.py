@@ -15,9 +15,9 @@ budget and admission)
     e'      = e (a' / a) (E / E') (d / d')^3 (coverage' / coverage)
 
 exactly (e = electrostatic stiffness per V^2 relative to the modal stiffness).  It rejects a
-static pull-in (e' P0' >= the smallest eigenvalue of M^-1 K) and a set whose damping and
-detuning rates alone (they scale with omega) already exceed the budget; everything else is
-checked exactly when the worker has built the model.
+static pull-in (e' P0' >= the smallest eigenvalue of M^-1 K) and a set whose linear slow-flow
+rates, scaled with omega (and e), exceed the budget 10-fold; everything else is checked exactly
+when the worker has built the model.
 """
 
 from __future__ import annotations
@@ -38,6 +38,8 @@ from mrig_sim.resonator.reduction import meander_voltage_harmonics
 
 #: groups whose values are varied to find the parameters responsible for a budget excess
 _CHEAP_GROUPS = ("tuning", "run", "node")
+#: the scaled stiffness estimate of a structure change rejects only beyond this x the budget
+PRECHECK_MARGIN = 10.0
 #: node parameters that enter the predicted cost
 _NODE_COST_NAMES = ("publish_rate", "rate_input.max_rate")
 
@@ -146,13 +148,15 @@ def structure_precheck(model, old, new) -> str:
                 f"mechanical stiffness (static pull-in at >= {stiff:.3g}); lower "
                 f"excitation.dc_voltage or choose a stiffer / wider-gap resonator")
     # the linear part (damping, detuning, pump) is omega x a dimensionless matrix whose
-    # electrostatic entries scale with e: a lower bound of the new stiffness
+    # electrostatic entries scale with e: an estimate of the new stiffness (not a bound, so it
+    # rejects only beyond PRECHECK_MARGIN x the budget; the worker's model is checked exactly)
     with np.errstate(all="ignore"):
         rho_lower = (RHO_MARGIN * float(np.linalg.norm(model.flow.linear, 2)) * omega_ratio
                      * min(1.0, e_ratio))
-    if not math.isfinite(rho_lower) or rho_lower * 2.0 > NODE_SUBSTEPS_PER_SECOND:
+    if not math.isfinite(rho_lower) or \
+            rho_lower * 2.0 > PRECHECK_MARGIN * NODE_SUBSTEPS_PER_SECOND:
         return (f"{shown}: rejected by the node's compute budget: the slow flow's stiffness "
-                f"would be at least {rho_lower:.3g} 1/s (the damping and detuning rates scale "
+                f"would be about {rho_lower:.3g} 1/s (the damping and detuning rates scale "
                 f"with the natural frequency, {omega:.3g} rad/s), more than "
                 f"{NODE_SUBSTEPS_PER_SECOND:.0e} RK4 sub-steps per simulated second")
     return ""
