@@ -348,6 +348,13 @@ class GyroNode(RateSubscription, ParameterRules, Node):
         model = core.model if only_node else (
             prepared[1] if prepared is not None and prepared[0] is target else None)
         self._prepared = None
+        if model is None:       # accepted while a rebuild was pending: checked only now
+            try:
+                model = core.prepare(target)
+                core.check_budget(model, target)
+            except Exception as exc:  # noqa: BLE001  (ParameterError, pull-in ValueError, ...)
+                self._rebuild_failed(target, exc)
+                return
         self._commit(target, model)
 
     def _commit(self, new: ParameterSet, model) -> None:

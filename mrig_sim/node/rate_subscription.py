@@ -73,6 +73,15 @@ class RateSubscription:
             self._recorder.set_input(self._sub.topic_name, kind.spec)
 
     def _on_rate(self, msg, kind) -> None:
+        """Subscription callback: an unexpected error is reported (ERROR in /diagnostics),
+        never allowed to end the node."""
+        try:
+            self._take_rate(msg, kind)
+        except Exception as exc:  # noqa: BLE001
+            self._callback_error = f"angular_rate callback failed: {type(exc).__name__}: {exc}"
+            self.get_logger().error(self._callback_error, throttle_duration_sec=_THROTTLE)
+
+    def _take_rate(self, msg, kind) -> None:
         if kind is not self._input_type or self._profile_input is not None:
             self._stale_inputs += 1     # queued before a rate_input change: not the input now
             return
