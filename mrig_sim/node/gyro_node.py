@@ -404,7 +404,7 @@ class GyroNode(RateSubscription, ParameterRules, Node):
         if dropped > self._dropped_reported:
             levels.append("WARN")
             messages.append(f"{dropped - self._dropped_reported} angular_rate messages dropped "
-                            f"(non-finite or |z| > {self._topic_input.max_rate:g} rad/s)")
+                            f"(non-finite or |z| > {self._topic_input.max_rate!r} rad/s)")
             self._dropped_reported = dropped
         overruns = core.overruns
         if overruns > self._overruns_reported:
