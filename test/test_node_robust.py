@@ -407,3 +407,35 @@ def test_analyze_angle_error_of_an_ideal_node_bag_with_topic_input(tmp_path):
     assert s["max_abs_angle_error_rad"] < 1e-6
     for seg in rep["segments"]:
         assert abs(seg["angle_error_rad"]) < 1e-6, seg
+
+
+def test_flood_loss_is_accounted_for(tmp_path):
+    """Item 10 under real loss: a 5 kHz-stamped flood (published as fast as this process can,
+    regular synthetic stamps) into the best-effort depth-5 subscription. Whatever DDS or the
+    queue loses shows in the counters: received + counted lost = sent, except a loss after the
+    last received message (not knowable; a few at most at the tail)."""
+    with RunningNode(tmp_path, {"publish_rate": 200.0}, topics=("diagnostics",),
+                     wait_key="diagnostics") as run:
+        probe = run.probe
+        pub = probe.publisher(Vector3Stamped, "angular_rate", depth=1000)
+        assert probe.wait_until(lambda: pub.get_subscription_count() > 0, 10.0)
+        time.sleep(0.5)
+        msg = Vector3Stamped()
+        msg.vector.z = 0.2
+        base = time.time_ns()
+        sent = 10000
+        for i in range(sent):
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(base + i * 200_000,
+                                                                     1_000_000_000)
+            pub.publish(msg)
+        time.sleep(1.5)
+        _, _, kv = probe.wait_diagnostics(lambda lv, m, kv: True, 3.0)
+        probe.wait_for("diagnostics", 1, 3.0)
+        kv = probe.diagnostics()[2]
+        received = int(kv["input messages received"])
+        lost = int(kv["input lost (stamp gaps)"])
+        print(f"flood: sent {sent}, received {received} ({100 * (1 - received / sent):.1f} % "
+              f"lost), counted from stamps {lost}, DDS message_lost "
+              f"{kv['input lost (DDS message_lost)']}, stamp gaps {kv['input stamp gaps']}")
+        assert 0 <= sent - received - lost <= 50, (sent, received, lost)
+        assert int(kv["input stamps out of order"]) == 0

@@ -415,7 +415,7 @@ class GyroNode(RateSubscription, ParameterRules, Node):
                             f"is not valid")
             self._overruns_reported = overruns
         loss = self._loss
-        lost = loss.estimated_lost + loss.middleware_lost
+        lost = max(loss.estimated_lost, loss.middleware_lost)   # DDS losses are gaps too
         if lost > self._lost_reported:
             levels.append("WARN")
             messages.append(f"angular_rate input lost: {lost - self._lost_reported} messages "

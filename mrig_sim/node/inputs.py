@@ -7,9 +7,10 @@ message takes effect at its arrival time (not at the next timer tick), and after
 Non-finite values and ``|z| > max_rate`` are dropped and counted.
 
 :class:`InputLossMonitor` estimates what can be known about rate messages that never arrived:
-gaps in the header stamps of a regularly published input (an interval above 1.5 x the median of
-the recent ones counts ``round(interval / median) - 1`` lost messages), stamps that go back or
-repeat, and the middleware's own count (the subscription's ``message_lost`` QoS event, which
+gaps in the header stamps of a regularly published input (the period is taken as the shortest
+of the last 32 intervals, robust to heavy loss; an interval above 1.5 periods counts
+``round(interval / period) - 1`` lost messages), stamps that go back or repeat, and the
+middleware's own count (the subscription's ``message_lost`` QoS event, which
 Fast DDS raises for gaps in a best-effort writer's sequence numbers). What cannot be known: a
 loss at an irregular or bursty publisher, messages lost before the first one or after the last
 one, and messages overwritten in a full queue that DDS does not report.
@@ -121,9 +122,9 @@ class TopicRateInput:
 class InputLossMonitor:
     """Counters of lost / disordered rate input (see the module docstring)."""
 
-    #: an interval above this many times the median of the recent ones is a gap
+    #: an interval above this many periods (the shortest recent interval) is a gap
     GAP_FACTOR = 1.5
-    #: number of recent regular intervals kept for the median
+    #: number of recent intervals kept for the period
     WINDOW = 32
     #: intervals needed before gaps are counted
     MIN_INTERVALS = 8
@@ -141,6 +142,7 @@ class InputLossMonitor:
         """A new subscription: forget the stamps (counters keep their totals)."""
         self._intervals: deque[int] = deque(maxlen=self.WINDOW)
         self._last_ns: int | None = None
+        self._assessed = False
         self._base = self.middleware_lost
 
     def observe(self, stamp_ns: int) -> None:
@@ -158,14 +160,18 @@ class InputLossMonitor:
             self.out_of_order += 1
             return
         self._last_ns = stamp_ns
-        if len(self._intervals) >= self.MIN_INTERVALS:
-            median = sorted(self._intervals)[len(self._intervals) // 2]
-            if step > self.GAP_FACTOR * median:
-                missing = max(1, round(step / median) - 1)
-                self.gaps += 1
-                self.estimated_lost += missing
-                return
         self._intervals.append(step)
+        n = len(self._intervals)
+        if n < self.MIN_INTERVALS:
+            return
+        period = min(self._intervals)
+        # the first assessment also covers the intervals collected before it
+        for interval in (list(self._intervals) if n == self.MIN_INTERVALS and
+                         not self._assessed else [step]):
+            if interval > self.GAP_FACTOR * period:
+                self.gaps += 1
+                self.estimated_lost += max(1, round(interval / period) - 1)
+        self._assessed = True
 
     def on_message_lost(self, total_count: int) -> None:
         """The subscription's ``message_lost`` event (``total_count`` since it was created)."""
