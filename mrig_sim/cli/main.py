@@ -68,7 +68,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("simulate", help="run the gyro offline under a rate profile",
                        description="Integrate the averaged slow flow (or the full modal ODE) "
-                                   "under a true-rate profile and print a summary.",
+                                   "under a true-rate profile and print a summary. Compute "
+                                   "budget: a run predicted to take more than 100x its "
+                                   "simulated time warns on stderr; one predicted to take "
+                                   "more than 1e5 s is refused (exit 2).",
                        epilog="Rate profiles: " + commands.PROFILE_HELP)
     _add_parameter_options(p)
     p.add_argument("--rate-profile", required=True, metavar="SPEC",
