@@ -170,6 +170,11 @@ def test_batch_warns_of_a_slow_run_and_refuses_an_endless_one(capsys):
     assert main(args + ["--set", "resonator.quality_factor=1e-300"]) == 2
     err = capsys.readouterr().err
     assert "refused" in err and "resonator.quality_factor" in err, err
+    assert main(args + ["--set", "excitation.detuning_mode=fixed",
+                        "--set", "excitation.detuning=0.1"]) == 0
+    err = capsys.readouterr().err
+    assert "note" in err and "node would reject" in err, err
     assert main(args) == 0
-    assert "warning" not in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "warning" not in err and "note" not in err
     assert NODE_SUBSTEPS_PER_SECOND * 16e-6 < 1.0   # real time even at the loaded cost

@@ -22,6 +22,7 @@ from mrig_sim.dynamics.analytic import free_precession_rate, instantaneous_prece
 from mrig_sim.dynamics.budget import (
     BATCH_REFUSE_WALL_S,
     BATCH_SLOWDOWN_WARNING,
+    NODE_SUBSTEPS_PER_SECOND,
     predicted_step_cost,
 )
 from mrig_sim.dynamics.model import GyroModel
@@ -37,7 +38,8 @@ SETTLE_FRACTION = 0.5
 def batch_cost_warning(params: Mapping[str, object], duration: float,
                        profile: RateProfile | None = None) -> str:
     """The batch form of the node's compute budget: '' or a warning when the averaged run is
-    predicted to take more than BATCH_SLOWDOWN_WARNING x its simulated time.
+    predicted to take more than BATCH_SLOWDOWN_WARNING x its simulated time (a note when it
+    is faster but the node would reject the parameters).
 
     Raises ValueError (exit 2) when the run would take more than BATCH_REFUSE_WALL_S
     (e.g. ``resonator.quality_factor = 1e-300``: ~1e302 s). The prediction is the node's
@@ -59,6 +61,11 @@ def batch_cost_warning(params: Mapping[str, object], duration: float,
                          f"({cost.substeps_per_second:.3g} RK4 sub-steps per simulated second, "
                          f"set by {cause}): refused (limit {BATCH_REFUSE_WALL_S:g} s)")
     if factor <= BATCH_SLOWDOWN_WARNING:
+        if cost.substeps_per_second > NODE_SUBSTEPS_PER_SECOND:
+            return (f"note: {cost.substeps_per_second:.3g} RK4 sub-steps per simulated second "
+                    f"(set by {cause}; predicted {factor:.3g} x real time): the node would "
+                    f"reject these parameters (compute budget "
+                    f"{NODE_SUBSTEPS_PER_SECOND:.0e} /s)")
         return ""
     return (f"warning: this run is predicted to take ~{factor * duration:.3g} s of wall time "
             f"for {duration:g} s simulated ({factor:.3g} x; {cost.substeps_per_second:.3g} "
