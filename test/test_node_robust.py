@@ -274,8 +274,12 @@ def test_lost_input_is_counted_from_stamp_gaps(tmp_path):
         lost = int(kv["input lost (stamp gaps)"])
         print(f"withheld {withheld}, received {received}, counted lost {lost}, DDS "
               f"message_lost {kv['input lost (DDS message_lost)']}")
-        # best effort on loopback can lose a few of its own: each is counted as well
-        assert lost == withheld + (sent - (received - 2))
+        # best effort on loopback can lose a few of its own: each is counted as well, except
+        # one lost before the first or after the last received message (not knowable)
+        dds_lost = sent - (received - 2)
+        assert withheld + dds_lost - 2 <= lost <= withheld + dds_lost
+        if dds_lost == 0:
+            assert lost == withheld
         assert int(kv["input stamps out of order"]) == 2
 
 
