@@ -38,7 +38,6 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.serialization import serialize_message
 from std_srvs.srv import Trigger
 
 from mrig_sim.params import (
@@ -61,12 +60,16 @@ from .rate_subscription import RateSubscription
 from .inputs import InputLossMonitor, StepClock, TopicRateInput
 from .messages import (
     TOPICS,
+    RateDecimator,
     SampleMessages,
     diagnostics_message,
+    imu_row,
     resonator_values,
+    state_rows,
     worst_level,
 )
 from .parameters import coerce_overrides, declarations, schema_updates
+from .qos import check_node_overrides, imu_qos, overriding_options
 from .rebuild import Rebuilder, RebuildWorkerError
 from .recorder import NodeRecorder
 
@@ -108,6 +111,8 @@ class GyroNode(RateSubscription, ParameterRules, Node):
             for name, param in overrides.items():      # our messages, before rclpy's checks
                 if name in SPECS_BY_NAME:
                     validate_value(SPECS_BY_NAME[name], param.value)
+            for warning in check_node_overrides(self, overrides):   # qos_overrides.*
+                self.get_logger().warning(warning)
         self.declare_parameters("", declarations())
         params = ParameterSet({s.name: self.get_parameter(s.name).value for s in ALL_SPECS})
         if params["rate_input.source"] == "profile":
@@ -141,8 +146,14 @@ class GyroNode(RateSubscription, ParameterRules, Node):
         clock = self.get_clock()
         self._steps = StepClock(_max_jump(params, self._sim_time()), clock.now().nanoseconds)
         self._messages = SampleMessages()
+        self._resonator_due = RateDecimator(float(params["resonator_topics_rate"]),
+                                            float(params["publish_rate"]))
         self._pubs = {key: self.create_publisher(spec.msg_class, spec.name, spec.rclpy_qos())
-                      for key, spec in TOPICS.items()}
+                      for key, spec in TOPICS.items() if key != "imu"}
+        # REP 2003 sensor-driver QoS, overridable via qos_overrides./<ns>/imu.publisher.*
+        self._pubs["imu"] = self.create_publisher(TOPICS["imu"].msg_class, TOPICS["imu"].name,
+                                                  imu_qos(),
+                                                  qos_overriding_options=overriding_options())
         self._fqn = self.get_fully_qualified_name()
         self._sub = None
         self._input_type = None
@@ -234,21 +245,20 @@ class GyroNode(RateSubscription, ParameterRules, Node):
                     throttle_duration_sec=_THROTTLE)
         sample = core.sample()
         self._last_sample = sample
-        msgs = self._messages.fill(sample, core.state, core.params, now_ns)
-        rec = self._recorder
+        params = core.params
+        due = self._resonator_due.due(now_ns)
+        msgs = self._messages.fill(sample, core.state, params, now_ns, resonator=due)
         for key, msg in msgs.items():
             pub = self._pubs[key]
             # nobody listening: skip the DDS send (recording is unaffected)
-            send = key == "imu" or pub.get_subscription_count() > 0
-            if rec is None:
-                if send:
-                    pub.publish(msg)
-            else:
-                # serialise once: the same CDR goes to DDS (publish_raw) and into the bag
-                data = serialize_message(msg)
-                if send:
-                    pub.publish(data)
-                rec.write_serialized(key, data, now_ns)
+            if key == "imu" or pub.get_subscription_count() > 0:
+                pub.publish(msg)
+        rec = self._recorder
+        if rec is not None:       # float rows only; the bag writer thread builds the CDR
+            rec.record_step(now_ns, str(params["frame_id"]),
+                            imu_row(sample, float(params["imu.unmeasured_axis_variance"]),
+                                    float(params["imu.angular_velocity_variance"])),
+                            state_rows(sample, core.state) if due else None)
         self._published += 1
 
     # -- parameters --------------------------------------------------------------------------
@@ -365,6 +375,9 @@ class GyroNode(RateSubscription, ParameterRules, Node):
         changed = old.changed_names(new)
         if "publish_rate" in changed:
             self._step_timer.timer_period_ns = int(round(_period(new) * 1e9))
+        if changed & {"resonator_topics_rate", "publish_rate"}:
+            self._resonator_due.set_rates(float(new["resonator_topics_rate"]),
+                                          float(new["publish_rate"]))
         if changed & {"time.max_jump", "publish_rate"}:
             self._steps.max_jump = _max_jump(new, self._sim_time())
         if changed & {"rate_input.source", "rate_input.type", "rate_input.profile",
@@ -425,6 +438,11 @@ class GyroNode(RateSubscription, ParameterRules, Node):
             if err:
                 levels.append("ERROR")
                 messages.append(err)
+        if self._recorder is not None:
+            rec_level, rec_message = self._recorder.health()
+            if rec_message:
+                levels.append(rec_level)
+                messages.append(rec_message)
         level = worst_level(*levels)
         message = "; ".join(messages) if messages else health.message
         last_in = self._topic_input.last_input_time
@@ -459,6 +477,7 @@ class GyroNode(RateSubscription, ParameterRules, Node):
              or self._target is not self._applied else "none"),
             ("rebuild worker", self._rebuilder.kind),
             ("recording", str(self._recorder.path) if self._recorder is not None else "off"),
+            ("recording dropped", self._recorder.dropped if self._recorder is not None else 0),
         ]
         return level, message, values
 

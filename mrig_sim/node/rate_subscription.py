@@ -20,6 +20,7 @@ from mrig_sim.sensor.profiles import parse_profile
 
 from .inputs import ProfileRateInput
 from .messages import RATE_INPUT_TYPES
+from .qos import overriding_options
 
 _THROTTLE = 2.0  # s between repeated warnings of one kind
 _RESUBSCRIBE_DELAY = 0.05  # s between destroying the angular_rate subscription and a new one
@@ -60,6 +61,7 @@ class RateSubscription:
             self._sub = self.create_subscription(
                 kind.spec.msg_class, kind.spec.name,
                 lambda msg, kind=kind: self._on_rate(msg, kind), kind.spec.rclpy_qos(),
+                qos_overriding_options=overriding_options(),
                 event_callbacks=SubscriptionEventCallbacks(
                     message_lost=lambda info, kind=kind: self._on_message_lost(info, kind)))
         except Exception as exc:  # noqa: BLE001  (rclpy raises RCLError; retried next step)
