@@ -7,12 +7,12 @@ message takes effect at its arrival time (not at the next timer tick), and after
 Non-finite values and ``|z| > max_rate`` are dropped and counted.
 
 :class:`InputLossMonitor` estimates what can be known about rate messages that never arrived:
-gaps in the header stamps of a regularly published input (the period is taken as the shortest
-of the last 32 intervals, robust to heavy loss; an interval above 1.5 periods counts
-``round(interval / period) - 1`` lost messages), stamps that go back or repeat, and the
-middleware's own count (the subscription's ``message_lost`` QoS event, which
+gaps in the header stamps of a regularly published input (the period is the shortest interval
+seen, robust to heavy loss; the messages missing between the first and the last stamp are
+``round(span / period) + 1 - received``), stamps that go back or repeat, and the middleware's
+own count (the subscription's ``message_lost`` QoS event, which
 Fast DDS raises for gaps in a best-effort writer's sequence numbers). What cannot be known: a
-loss at an irregular or bursty publisher, messages lost before the first one or after the last
+loss at an irregular, bursty or rate-changing publisher (the period must be constant), messages lost before the first one or after the last
 one, and messages overwritten in a full queue that DDS does not report.
 
 :class:`ProfileRateInput` gives the segments of a built-in profile (time since the first step),
@@ -122,56 +122,57 @@ class TopicRateInput:
 class InputLossMonitor:
     """Counters of lost / disordered rate input (see the module docstring)."""
 
-    #: an interval above this many periods (the shortest recent interval) is a gap
+    #: an interval above this many periods is counted as a gap
     GAP_FACTOR = 1.5
-    #: number of recent intervals kept for the period
-    WINDOW = 32
-    #: intervals needed before gaps are counted
+    #: intervals needed before losses are estimated
     MIN_INTERVALS = 8
 
     def __init__(self) -> None:
-        self.gaps = 0                # stamp gaps seen
-        self.estimated_lost = 0      # messages missing in them
+        self.gaps = 0                # stamp intervals above GAP_FACTOR periods
+        self.estimated_lost = 0      # messages missing between the first and the last stamp
         self.out_of_order = 0        # stamps that went back or repeated
         self.unstamped = 0           # messages with a zero stamp (not counted)
         self.middleware_lost = 0     # message_lost QoS event totals, over every subscription
         self._base = 0
+        self._lost_base = 0
         self.restart()
 
     def restart(self) -> None:
         """A new subscription: forget the stamps (counters keep their totals)."""
-        self._intervals: deque[int] = deque(maxlen=self.WINDOW)
+        self._first_ns: int | None = None
         self._last_ns: int | None = None
-        self._assessed = False
+        self._count = 0                      # in-order stamps since the restart
+        self._period = math.inf              # shortest interval seen [ns]
         self._base = self.middleware_lost
+        self._lost_base = self.estimated_lost
 
     def observe(self, stamp_ns: int) -> None:
-        """A message with header stamp ``stamp_ns`` [ns] arrived."""
+        """A message with header stamp ``stamp_ns`` [ns] arrived.
+
+        The publisher is assumed to stamp at a constant period, estimated as the shortest
+        interval seen (robust to any loss once two consecutive messages arrived); the messages
+        missing are then ``round((last - first) / period) + 1 - received``.
+        """
         stamp_ns = int(stamp_ns)
         if stamp_ns <= 0:
             self.unstamped += 1
             return
-        last = self._last_ns
-        if last is None:
-            self._last_ns = stamp_ns
+        if self._first_ns is None:
+            self._first_ns = self._last_ns = stamp_ns
+            self._count = 1
             return
-        step = stamp_ns - last
+        step = stamp_ns - self._last_ns
         if step <= 0:
             self.out_of_order += 1
             return
         self._last_ns = stamp_ns
-        self._intervals.append(step)
-        n = len(self._intervals)
-        if n < self.MIN_INTERVALS:
-            return
-        period = min(self._intervals)
-        # the first assessment also covers the intervals collected before it
-        for interval in (list(self._intervals) if n == self.MIN_INTERVALS and
-                         not self._assessed else [step]):
-            if interval > self.GAP_FACTOR * period:
-                self.gaps += 1
-                self.estimated_lost += max(1, round(interval / period) - 1)
-        self._assessed = True
+        self._count += 1
+        self._period = min(self._period, step)
+        if step > self.GAP_FACTOR * self._period:
+            self.gaps += 1
+        if self._count > self.MIN_INTERVALS:
+            expected = round((stamp_ns - self._first_ns) / self._period) + 1
+            self.estimated_lost = self._lost_base + max(0, expected - self._count)
 
     def on_message_lost(self, total_count: int) -> None:
         """The subscription's ``message_lost`` event (``total_count`` since it was created)."""

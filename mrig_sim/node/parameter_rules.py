@@ -85,8 +85,8 @@ class ParameterRules:
         answer: a change the running eigen-solution covers is built here (~2 ms) and must keep
         the compute budget; a structure change is pre-checked by scaling
         (:func:`~mrig_sim.sensor.budget.structure_precheck`) and then built in the worker:
-        the answer says it is pending, and a failure is reported (ERROR in /diagnostics, an
-        error log, the parameters reverted on /parameter_events)."""
+        it is reported pending (log, /diagnostics), and a failure is reported (ERROR in
+        /diagnostics, an error log, the parameters reverted on /parameter_events)."""
         core = self._core
         if core.needs_rebuild(core.params, new):
             why = structure_precheck(core.model, core.params, new)
@@ -128,7 +128,8 @@ class ParameterRules:
             new_target = applied
             names = sorted(applied.changed_names(target))
         self._rebuild_error = (f"parameter change {', '.join(f'{n}={params[n]!r}' for n in failed)}"
-                               f" not applied and reverted (model rebuild failed: {exc})")
+                               f" not applied{' and reverted' if names else ' (superseded)'}"
+                               f" (model rebuild failed: {exc})")
         self.get_logger().error(self._rebuild_error)
         self._target = new_target
         self._pending_note = ""
