@@ -178,3 +178,22 @@ def test_batch_warns_of_a_slow_run_and_refuses_an_endless_one(capsys):
     err = capsys.readouterr().err
     assert "warning" not in err and "note" not in err
     assert NODE_SUBSTEPS_PER_SECOND * 16e-6 < 1.0   # real time even at the loaded cost
+
+
+def test_stamp_gaps_with_jitter_and_heavy_loss():
+    """A 1 kHz publisher with +-10 % stamp jitter (+-20 % on the intervals) and no loss:
+    nothing counted; the same with 90 % of the messages lost at random: the count is within
+    2 % of the truth."""
+    rng = np.random.default_rng(14)
+    period = 1_000_000
+    stamps = [10**9 + k * period + int(rng.uniform(-0.1, 0.1) * period) for k in range(20000)]
+    mon = InputLossMonitor()
+    for st in stamps:
+        mon.observe(st)
+    assert mon.estimated_lost == 0 and mon.out_of_order == 0
+    keep = sorted(set([0, len(stamps) - 1]) | set(np.flatnonzero(rng.random(20000) < 0.1)))
+    mon = InputLossMonitor()
+    for k in keep:
+        mon.observe(stamps[k])
+    truth = len(stamps) - len(keep)
+    assert abs(mon.estimated_lost - truth) < 0.02 * truth, (mon.estimated_lost, truth)

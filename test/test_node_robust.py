@@ -417,7 +417,8 @@ def test_flood_loss_is_accounted_for(tmp_path):
     """Item 10 under real loss: a 5 kHz-stamped flood (published as fast as this process can,
     regular synthetic stamps) into the best-effort depth-5 subscription. Whatever DDS or the
     queue loses shows in the counters: received + counted lost = sent, except a loss after the
-    last received message (not knowable; a few at most at the tail)."""
+    last received message (not knowable; a few at most at the tail); beyond ~90 % loss the
+    count is a lower bound."""
     with RunningNode(tmp_path, {"publish_rate": 200.0}, topics=("diagnostics",),
                      wait_key="diagnostics") as run:
         probe = run.probe
@@ -432,6 +433,8 @@ def test_flood_loss_is_accounted_for(tmp_path):
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(base + i * 200_000,
                                                                      1_000_000_000)
             pub.publish(msg)
+            if i < 50:                  # a paced lead-in: the first message surely arrives
+                time.sleep(0.003)       # (a loss before the first one cannot be known)
         time.sleep(1.5)
         _, _, kv = probe.wait_diagnostics(lambda lv, m, kv: True, 3.0)
         probe.wait_for("diagnostics", 1, 3.0)
@@ -441,5 +444,9 @@ def test_flood_loss_is_accounted_for(tmp_path):
         print(f"flood: sent {sent}, received {received} ({100 * (1 - received / sent):.1f} % "
               f"lost), counted from stamps {lost}, DDS message_lost "
               f"{kv['input lost (DDS message_lost)']}, stamp gaps {kv['input stamp gaps']}")
-        assert 0 <= sent - received - lost <= 50, (sent, received, lost)
+        actual = sent - received
+        if actual < 0.9 * sent:                        # up to ~90 % loss: counted exactly
+            assert 0 <= actual - lost <= 50, (sent, received, lost)
+        else:                                          # beyond: a lower bound (README)
+            assert 0.4 * actual <= lost <= actual, (sent, received, lost)
         assert int(kv["input stamps out of order"]) == 0

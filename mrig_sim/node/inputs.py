@@ -7,12 +7,13 @@ message takes effect at its arrival time (not at the next timer tick), and after
 Non-finite values and ``|z| > max_rate`` are dropped and counted.
 
 :class:`InputLossMonitor` estimates what can be known about rate messages that never arrived:
-gaps in the header stamps of a regularly published input (the period is the shortest interval
-seen, robust to heavy loss; the messages missing between the first and the last stamp are
-``round(span / period) + 1 - received``), stamps that go back or repeat, and the middleware's
-own count (the subscription's ``message_lost`` QoS event, which
+gaps in the header stamps of a regularly published input (the period: each recent interval
+divided by its multiple of the 5th-percentile one, the median of that -- robust to a loss up
+to ~95 % and to an interval jitter up to ~+-20 %; an interval above 1.5 periods counts ``round(interval / period) - 1`` lost messages),
+stamps that go back or repeat, and the middleware's own count (the subscription's ``message_lost`` QoS event, which
 Fast DDS raises for gaps in a best-effort writer's sequence numbers). What cannot be known: a
-loss at an irregular, bursty or rate-changing publisher (the period must be constant), messages lost before the first one or after the last
+loss at an irregular or bursty publisher (or one with more interval jitter), beyond ~95 %
+(then the count is a lower bound), messages lost before the first one or after the last
 one, and messages overwritten in a full queue that DDS does not report.
 
 :class:`ProfileRateInput` gives the segments of a built-in profile (time since the first step),
@@ -122,57 +123,74 @@ class TopicRateInput:
 class InputLossMonitor:
     """Counters of lost / disordered rate input (see the module docstring)."""
 
-    #: an interval above this many periods is counted as a gap
+    #: an interval above this many periods is a gap
     GAP_FACTOR = 1.5
-    #: intervals needed before losses are estimated
+    #: recent intervals kept for the period estimate
+    WINDOW = 256
+    #: intervals needed before losses are counted
     MIN_INTERVALS = 8
+    #: the period estimate is refreshed every this many messages (it costs O(WINDOW))
+    REFRESH = 32
 
     def __init__(self) -> None:
         self.gaps = 0                # stamp intervals above GAP_FACTOR periods
-        self.estimated_lost = 0      # messages missing between the first and the last stamp
+        self.estimated_lost = 0      # messages missing in them
         self.out_of_order = 0        # stamps that went back or repeated
         self.unstamped = 0           # messages with a zero stamp (not counted)
         self.middleware_lost = 0     # message_lost QoS event totals, over every subscription
         self._base = 0
-        self._lost_base = 0
         self.restart()
 
     def restart(self) -> None:
         """A new subscription: forget the stamps (counters keep their totals)."""
-        self._first_ns: int | None = None
+        self._intervals: deque[int] = deque(maxlen=self.WINDOW)
         self._last_ns: int | None = None
-        self._count = 0                      # in-order stamps since the restart
-        self._period = math.inf              # shortest interval seen [ns]
+        self._period: float | None = None
+        self._since_refresh = 0
         self._base = self.middleware_lost
-        self._lost_base = self.estimated_lost
+
+    def _estimate_period(self) -> float:
+        """The publisher's period [ns]: the 5th percentile of the recent intervals fixes how
+        many periods each interval spans (robust to a loss up to ~95 % and to an interval
+        jitter up to ~+-20 %), the median of interval / multiple averages the jitter out."""
+        ordered = sorted(self._intervals)
+        shortest = ordered[len(ordered) // 20]       # 5th percentile: one jittered period
+        per = sorted(i / max(1, round(i / shortest)) for i in ordered)
+        return per[len(per) // 2]
+
+    def _count(self, interval: int) -> None:
+        if interval > self.GAP_FACTOR * self._period:
+            self.gaps += 1
+            self.estimated_lost += max(1, round(interval / self._period) - 1)
 
     def observe(self, stamp_ns: int) -> None:
-        """A message with header stamp ``stamp_ns`` [ns] arrived.
-
-        The publisher is assumed to stamp at a constant period, estimated as the shortest
-        interval seen (robust to any loss once two consecutive messages arrived); the messages
-        missing are then ``round((last - first) / period) + 1 - received``.
-        """
+        """A message with header stamp ``stamp_ns`` [ns] arrived."""
         stamp_ns = int(stamp_ns)
         if stamp_ns <= 0:
             self.unstamped += 1
             return
-        if self._first_ns is None:
-            self._first_ns = self._last_ns = stamp_ns
-            self._count = 1
+        last = self._last_ns
+        if last is None:
+            self._last_ns = stamp_ns
             return
-        step = stamp_ns - self._last_ns
+        step = stamp_ns - last
         if step <= 0:
             self.out_of_order += 1
             return
         self._last_ns = stamp_ns
-        self._count += 1
-        self._period = min(self._period, step)
-        if step > self.GAP_FACTOR * self._period:
-            self.gaps += 1
-        if self._count > self.MIN_INTERVALS:
-            expected = round((stamp_ns - self._first_ns) / self._period) + 1
-            self.estimated_lost = self._lost_base + max(0, expected - self._count)
+        self._intervals.append(step)
+        if len(self._intervals) < self.MIN_INTERVALS:
+            return
+        self._since_refresh += 1
+        if self._period is None:             # first estimate: also count the backlog
+            self._period = self._estimate_period()
+            for interval in self._intervals:
+                self._count(interval)
+            return
+        if self._since_refresh >= self.REFRESH:
+            self._period = self._estimate_period()
+            self._since_refresh = 0
+        self._count(step)
 
     def on_message_lost(self, total_count: int) -> None:
         """The subscription's ``message_lost`` event (``total_count`` since it was created)."""
