@@ -17,7 +17,15 @@ request, nothing changes) and returns the :class:`~mrig_sim.params.ParameterErro
 (which names the parameter and its range) as the reason. Out-of-range, NaN and wrong-typed values
 are caught before rclpy's own descriptor checks by a pre-set callback with the same validation
 (so every reason names the parameter and its range); integers given for float parameters are
-converted; unknown names are refused by rclpy itself (undeclared parameter).
+converted; unknown and empty names are refused with a reason naming them. A change is checked
+against the compute budget before the answer, a structure change is pre-checked by scaling and
+then built in the worker (:mod:`.parameter_rules`). The ``angular_rate`` subscription lives in
+:mod:`.rate_subscription`.
+
+Compute budget (:mod:`mrig_sim.dynamics.budget`): a tick integrates at most
+``MAX_SUBSTEPS_PER_TICK`` RK4 sub-steps; a tick that needs more is cut short (``overrun``:
+ERROR in /diagnostics, the 'not measured' rate variance, time still advances), so that the
+parameter services and SIGINT are never blocked for more than ~0.3 s.
 
 Service ``~/reset`` (std_srvs/Trigger): re-initialise the standing wave and zero the angle.
 """
@@ -39,15 +47,18 @@ from mrig_sim.params import (
     ParameterSet,
     validate_value,
 )
+from mrig_sim.dynamics.budget import MAX_SUBSTEPS_PER_TICK
 from mrig_sim.params.values import NODE_NAME
 from mrig_sim.recording import RecordingError
+from mrig_sim.sensor.budget import model_cost
 from mrig_sim.sensor.core import GyroCore
 from mrig_sim.sensor.errors import ProfileError
 from mrig_sim.sensor.profiles import parse_profile
 
-from .inputs import ProfileRateInput, StepClock, TopicRateInput
+from .parameter_rules import ParameterRules
+from .rate_subscription import RateSubscription
+from .inputs import InputLossMonitor, StepClock, TopicRateInput
 from .messages import (
-    RATE_INPUT_TYPES,
     TOPICS,
     RateDecimator,
     SampleMessages,
@@ -63,7 +74,6 @@ from .rebuild import Rebuilder, RebuildWorkerError
 from .recorder import NodeRecorder
 
 _THROTTLE = 2.0  # s between repeated warnings of one kind
-_RESUBSCRIBE_DELAY = 0.05  # s between destroying the angular_rate subscription and a new one
 
 
 def _period(params) -> float:
@@ -84,7 +94,7 @@ def _max_jump(params, sim_time: bool = True) -> float:
     return limit if sim_time else max(limit, WALL_CLOCK_MAX_JUMP)
 
 
-class GyroNode(Node):
+class GyroNode(RateSubscription, ParameterRules, Node):
     """The ``mrig_gyro`` node (see the module docstring). Raises ParameterError / ProfileError
     from the constructor when the start parameters are invalid."""
 
@@ -109,7 +119,11 @@ class GyroNode(Node):
             parse_profile(str(params["rate_input.profile"]), duration=None)
 
         self._core = GyroCore(params)
+        self._core.check_budget()      # ParameterError (exit 2) when it cannot keep real time
         self._target = params          # latest accepted parameter set
+        self._prepared = None          # (params, model) built by the on-set callback
+        self._pending_note = ""        # the accepted structure change being rebuilt
+        self._reverting = False
         self._applied = params         # what the core runs with
         self._rebuild = None           # (params, future, t_start) of a structure change
         self._rebuilder = Rebuilder()
@@ -124,6 +138,10 @@ class GyroNode(Node):
         self._origin: float | None = None
         self._dropped_reported = 0
         self._closed = False
+        self._overruns_reported = 0
+        self._lost_reported = 0
+        self._overrun_logged = 0
+        self._stale_inputs = 0
 
         clock = self.get_clock()
         self._steps = StepClock(_max_jump(params, self._sim_time()), clock.now().nanoseconds)
@@ -142,6 +160,7 @@ class GyroNode(Node):
         self._topic_input = TopicRateInput(float(params["rate_input.timeout"]),
                                            float(params["rate_input.max_rate"]))
         self._profile_input = None
+        self._loss = InputLossMonitor()
         self._want_input = None
         self._input_retry_at = 0.0
         self._setup_input(params)
@@ -185,55 +204,6 @@ class GyroNode(Node):
         return self._published
 
     # -- input -------------------------------------------------------------------------------
-    def _setup_input(self, params) -> None:
-        """(Re)configure the rate source for ``params`` (subscription only in topic mode)."""
-        self._topic_input.timeout = float(params["rate_input.timeout"])
-        self._topic_input.max_rate = float(params["rate_input.max_rate"])
-        if params["rate_input.source"] == "profile":
-            profile = parse_profile(str(params["rate_input.profile"]), duration=None)
-            self._profile_input = ProfileRateInput(profile, self._origin)
-            self._want_input = None
-        else:
-            self._profile_input = None
-            self._want_input = RATE_INPUT_TYPES[str(params["rate_input.type"])]
-        if self._sub is not None and self._input_type is not self._want_input:
-            self.destroy_subscription(self._sub)
-            self._sub, self._input_type = None, None
-            # created a little later, once the executor has let go of the old one
-            self._input_retry_at = time.monotonic() + _RESUBSCRIBE_DELAY
-            return
-        self._ensure_input()
-
-    def _ensure_input(self) -> None:
-        """Create the wanted subscription if it is missing. A destroyed subscription of another
-        type on the same topic may linger until the executor lets go of it (DDS refuses two
-        types on one topic name in a participant): then this is retried at the next step."""
-        kind = self._want_input
-        if kind is None or self._sub is not None or time.monotonic() < self._input_retry_at:
-            return
-        try:
-            self._sub = self.create_subscription(kind.spec.msg_class, kind.spec.name,
-                                                 self._on_rate, kind.spec.rclpy_qos(),
-                                                 qos_overriding_options=overriding_options())
-        except Exception as exc:  # noqa: BLE001  (rclpy raises RCLError; retried next step)
-            self.get_logger().info(f"angular_rate subscription ({kind.key}) not ready yet: "
-                                   f"{exc}; retrying", throttle_duration_sec=_THROTTLE)
-            self._input_retry_at = time.monotonic() + _RESUBSCRIBE_DELAY
-            return
-        self._input_type = kind
-        if getattr(self, "_recorder", None) is not None:
-            self._recorder.set_input(self._sub.topic_name, kind.spec)
-
-    def _on_rate(self, msg) -> None:
-        t_ns = self.get_clock().now().nanoseconds
-        if self._recorder is not None:
-            self._recorder.write_input(msg, t_ns)
-        why = self._topic_input.offer(self._steps.seconds(t_ns), self._input_type.rate_of(msg))
-        if why is not None:
-            self.get_logger().warning(
-                f"dropped an angular_rate message: {why} ({self._topic_input.dropped} dropped "
-                f"so far)", throttle_duration_sec=_THROTTLE)
-
     # -- the step ----------------------------------------------------------------------------
     def _on_step(self) -> None:
         now_ns = self.get_clock().now().nanoseconds
@@ -259,11 +229,20 @@ class GyroNode(Node):
         core = self._core
         if tick.dt > 0.0:
             try:
+                budget = MAX_SUBSTEPS_PER_TICK      # the hard cap per tick (compute budget)
                 for t0, t1, r0, r1 in source.segments(tick.t0, tick.t1):
-                    core.advance(t1 - t0, r0, r1)
+                    used = core.substeps
+                    core.advance(t1 - t0, r0, r1, max_substeps=budget)
+                    budget = max(0, budget - (core.substeps - used))
             except Exception as exc:  # noqa: BLE001  (keep publishing; reported in diagnostics)
                 self._step_error = f"integration failed: {exc}"
                 self.get_logger().error(self._step_error, throttle_duration_sec=_THROTTLE)
+            if core.overruns > self._overrun_logged:
+                self._overrun_logged = core.overruns
+                self.get_logger().error(
+                    f"overrun: a tick needed more than {MAX_SUBSTEPS_PER_TICK} RK4 sub-steps; "
+                    f"{core.skipped_time:.3g} s not integrated so far (output not valid)",
+                    throttle_duration_sec=_THROTTLE)
         sample = core.sample()
         self._last_sample = sample
         params = core.params
@@ -283,40 +262,10 @@ class GyroNode(Node):
         self._published += 1
 
     # -- parameters --------------------------------------------------------------------------
-    def _pre_set_parameters(self, parameters: list[Parameter]) -> list[Parameter]:
-        """Per-value checks with the schema's messages, before rclpy's descriptor checks.
-
-        rclpy would refuse a wrong type with a reason that does not name the parameter and a
-        NaN / out-of-range value with its own wording; here every schema value is checked by
-        :func:`mrig_sim.params.validate_value` first. An invalid value is replaced by the
-        current one (so that rclpy's checks pass) and the reason is kept for the on-set
-        callback, which then rejects the whole request with it. Integers for float parameters
-        become doubles (``ros2 param set /mrig_gyro excitation.dc_voltage 12`` works).
-        Requests naming an undeclared parameter are left to rclpy (it refuses them).
-        """
-        self._pre_reject = None
-        if not all(self.has_parameter(p.name) for p in parameters):
-            return parameters
-        out = []
-        for p in parameters:
-            spec = SPECS_BY_NAME.get(p.name)
-            if spec is None:
-                out.append(p)
-                continue
-            try:
-                value = validate_value(spec, p.value)
-            except ParameterError as exc:
-                if self._pre_reject is None:
-                    self._pre_reject = str(exc)
-                out.append(Parameter(p.name, value=self.get_parameter(p.name).value))
-                continue
-            if spec.kind == "float" and p.type_ != Parameter.Type.DOUBLE:
-                p = Parameter(p.name, value=float(value))
-            out.append(p)
-        return out
-
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """Validate the whole request (atomic); side effects only when it is accepted."""
+        if self._reverting:            # _rebuild_failed puts the running values back
+            return SetParametersResult(successful=True)
         if self._pre_reject is not None:
             reason, self._pre_reject = self._pre_reject, None
             return SetParametersResult(successful=False, reason=reason)
@@ -336,6 +285,9 @@ class GyroNode(Node):
         reason = self._recording_rule(old, new)
         if reason:
             return SetParametersResult(successful=False, reason=reason)
+        pending, reason = self._model_rule(new)
+        if reason:
+            return SetParametersResult(successful=False, reason=reason)
         now_ns = self.get_clock().now().nanoseconds
         if new["recording.enabled"] and not old["recording.enabled"]:
             try:
@@ -349,7 +301,10 @@ class GyroNode(Node):
                                                                   for p in parameters})
         if old["recording.enabled"] and not new["recording.enabled"]:
             self._close_recording()
-        return SetParametersResult(successful=True)
+        if pending:
+            self.get_logger().info(pending)
+            self._pending_note = pending
+        return SetParametersResult(successful=True, reason=pending)
 
     def _recording_rule(self, old, new) -> str:
         if not (old["recording.enabled"] and new["recording.enabled"]):
@@ -382,6 +337,11 @@ class GyroNode(Node):
             except Exception as exc:  # noqa: BLE001
                 self._rebuild_failed(params, exc)
                 return
+            try:
+                self._core.check_budget(model, params)
+            except ParameterError as exc:
+                self._rebuild_failed(params, exc)
+                return
             self._last_rebuild_s = time.monotonic() - started
             self._rebuilds += 1
             self._rebuild_error = ""
@@ -394,7 +354,18 @@ class GyroNode(Node):
             return
         names = self._applied.changed_names(target)
         only_node = all(SPECS_BY_NAME[n].group == "node" for n in names)
-        self._commit(target, core.model if only_node else None)
+        prepared = self._prepared
+        model = core.model if only_node else (
+            prepared[1] if prepared is not None and prepared[0] is target else None)
+        self._prepared = None
+        if model is None:       # accepted while a rebuild was pending: checked only now
+            try:
+                model = core.prepare(target)
+                core.check_budget(model, target)
+            except Exception as exc:  # noqa: BLE001  (ParameterError, pull-in ValueError, ...)
+                self._rebuild_failed(target, exc)
+                return
+        self._commit(target, model)
 
     def _commit(self, new: ParameterSet, model) -> None:
         old = self._applied
@@ -413,21 +384,12 @@ class GyroNode(Node):
                       "rate_input.timeout", "rate_input.max_rate"}:
             self._setup_input(new)
 
-    def _rebuild_failed(self, params, exc: Exception) -> None:
-        """A structure change could not be solved: keep running, revert the parameters."""
-        self._rebuild_error = f"parameter change not applied (model rebuild failed: {exc})"
-        self.get_logger().error(self._rebuild_error + "; reverting to the running values")
-        applied = self._applied
-        revert = [Parameter(n, value=applied[n]) for n in applied.changed_names(params)]
-        self._target = applied
-        if revert:
-            self.set_parameters(revert)
-
     # -- service -----------------------------------------------------------------------------
     def _on_reset(self, request, response):
         self._core.reset()
         self._step_error = ""
         self._callback_error = ""
+        self._rebuild_error = ""
         response.success = True
         response.message = ("standing wave re-initialised (initial.amplitude, "
                             "initial.pattern_angle), angle estimate zeroed")
@@ -455,8 +417,23 @@ class GyroNode(Node):
         if dropped > self._dropped_reported:
             levels.append("WARN")
             messages.append(f"{dropped - self._dropped_reported} angular_rate messages dropped "
-                            f"(non-finite or |z| > {self._topic_input.max_rate:g} rad/s)")
+                            f"(non-finite or |z| > {self._topic_input.max_rate!r} rad/s)")
             self._dropped_reported = dropped
+        overruns = core.overruns
+        if overruns > self._overruns_reported:
+            levels.append("ERROR")
+            messages.append(f"overrun: {overruns - self._overruns_reported} ticks cut short by "
+                            f"the compute budget ({MAX_SUBSTEPS_PER_TICK} RK4 sub-steps per "
+                            f"tick); {core.skipped_time:.3g} s not integrated so far, the output "
+                            f"is not valid")
+            self._overruns_reported = overruns
+        loss = self._loss
+        lost = max(loss.estimated_lost, loss.middleware_lost)   # DDS losses are gaps too
+        if lost > self._lost_reported:
+            levels.append("WARN")
+            messages.append(f"angular_rate input lost: {lost - self._lost_reported} messages "
+                            f"missing (stamp gaps / DDS message_lost)")
+            self._lost_reported = lost
         for err in (self._rebuild_error, self._step_error, self._callback_error):
             if err:
                 levels.append("ERROR")
@@ -476,6 +453,12 @@ class GyroNode(Node):
             ("rate input type", params["rate_input.type"]),
             ("input messages received", self._topic_input.received),
             ("dropped input count", dropped),
+            ("input stamp gaps", loss.gaps),
+            ("input lost (stamp gaps)", loss.estimated_lost),
+            ("input lost (DDS message_lost)", loss.middleware_lost),
+            ("input stamps out of order", loss.out_of_order),
+            ("input unstamped", loss.unstamped),
+            ("input ignored after a type change", self._stale_inputs),
             ("input timeout", bool(timed_out)),
             ("last input age [s]", float(t - last_in) if last_in is not None else "never"),
             ("imu published", self._published),
@@ -484,14 +467,22 @@ class GyroNode(Node):
             ("effective max jump [s]", float(self._steps.max_jump)),
             ("clamped time [s]", float(self._steps.clamped_total)),
             ("parameter changes applied", self._changes_applied),
+            ("overrun ticks", overruns),
+            ("time not integrated (overrun) [s]", float(core.skipped_time)),
+            ("predicted sub-steps per second", float(self._predicted_substeps())),
             ("model rebuilds", self._rebuilds),
             ("last rebuild time [s]", float(self._last_rebuild_s)),
             ("rebuild in progress", self._rebuild is not None),
+            ("pending parameter change", self._pending_note if self._rebuild is not None
+             or self._target is not self._applied else "none"),
             ("rebuild worker", self._rebuilder.kind),
             ("recording", str(self._recorder.path) if self._recorder is not None else "off"),
             ("recording dropped", self._recorder.dropped if self._recorder is not None else 0),
         ]
         return level, message, values
+
+    def _predicted_substeps(self) -> float:
+        return model_cost(self._core.model, self._core.params).substeps_per_second
 
     def _sim_time(self) -> bool:
         return bool(self.get_parameter("use_sim_time").value)

@@ -33,6 +33,13 @@ re-referenced when the amplitude comes back), ``clipped`` (pick-off current abov
 scale), ``contact``.  Not valid: the reported variances get ``readout.output_range^2`` added.
 Reported variances are the white part of the noise model only (deterministic drift is a bias,
 not white noise: docs/model.md section 12).
+
+Compute budget (:mod:`mrig_sim.dynamics.budget`, :mod:`.budget`): :meth:`GyroCore.check_budget`
+raises ParameterError when the predicted step cost cannot keep real time;
+``advance(..., max_substeps=N)`` caps the RK4 sub-steps of a step: a step cut short is
+``overrun`` (the sample's status until the next sample, Health ERROR, rate variance
+``imu.unmeasured_axis_variance``, and the yaw variance grows by the square of the rotation the
+skipped time carried, until :meth:`reset`).
 """
 
 from __future__ import annotations
@@ -53,6 +60,7 @@ from mrig_sim.dynamics.stepper import SlowFlowStepper
 from mrig_sim.params import ParameterSet
 from mrig_sim.params.schema import SPECS_BY_NAME
 
+from .budget import check_node_budget
 from .datasheet_noise import BiasNoise
 from .pickoff import ChannelNoise, PickoffChain
 from .readout import DECAYED_AMPLITUDE, GyroReadout, Health, Reading, assess_health
@@ -91,9 +99,9 @@ class Sample:
     drift: float               # ideal_rate - true_rate [rad/s]
     rate_variance: float       # model variance of the z rate output [(rad/s)^2]
     angle_variance: float      # model variance of the yaw estimate [rad^2]
-    status: str                # stepper status: ok | contact
+    status: str                # stepper status: ok | contact | overrun (budget cut a step)
     valid: bool = True         # data-valid flag
-    validity: str = "ok"       # ok | start-up | decayed | clipped | contact
+    validity: str = "ok"       # ok | start-up | decayed | clipped | contact | overrun
 
 
 class GyroCore:
@@ -111,6 +119,8 @@ class GyroCore:
         self._noise_angle = 0.0
         self._since_reset = 0.0
         self._last_rate = 0.0
+        self._overrun = False          # a step since the last sample was cut by the budget
+        self._skipped_angle2 = 0.0     # sum of (rotation during skipped time)^2 since reset [rad^2]
         self._seed_generators()
         self._configure_noise()
         self._reacquire()
@@ -189,6 +199,28 @@ class GyroCore:
             parse_profile(str(new["rate_input.profile"]), duration=None)
         return new
 
+    @property
+    def substeps(self) -> int:
+        """RK4 sub-steps integrated so far (the compute budget's unit)."""
+        return self._stepper.substeps
+
+    @property
+    def overruns(self) -> int:
+        """Steps cut short by the compute budget so far."""
+        return self._stepper.overruns
+
+    @property
+    def skipped_time(self) -> float:
+        """Seconds of steps cut short that were not integrated [s]."""
+        return self._stepper.skipped_time
+
+    def check_budget(self, model: GyroModel | None = None,
+                     params: ParameterSet | None = None) -> None:
+        """Raise ParameterError (naming the parameters) when ``model`` under ``params``
+        (default: the running ones) cannot keep real time in the node."""
+        check_node_budget(self._model if model is None else model,
+                          self._params if params is None else params)
+
     @staticmethod
     def needs_rebuild(old: ParameterSet, new: ParameterSet) -> bool:
         """True when the change touches the eigenproblem (slow: do it off the timer thread)."""
@@ -219,13 +251,21 @@ class GyroCore:
         self._noise_angle = 0.0
         self._since_reset = 0.0
         self.true_angle = 0.0
+        self._skipped_angle2 = 0.0
         self._reacquire()
         self._readout.reset(self._estimated_state(0.0), self.time)
 
-    def advance(self, dt: float, rate: float, rate_end: float | None = None) -> str:
-        """Integrate ``dt`` [s] with the true rate ``rate`` [rad/s] (ramped to ``rate_end``)."""
+    def advance(self, dt: float, rate: float, rate_end: float | None = None,
+                max_substeps: int | None = None) -> str:
+        """Integrate ``dt`` [s] with the true rate ``rate`` [rad/s] (ramped to ``rate_end``),
+        with at most ``max_substeps`` RK4 sub-steps (None: unlimited; see the docstring)."""
         r1 = rate if rate_end is None else rate_end
-        status = self._stepper.step(dt, rate, r1)
+        skipped0 = self._stepper.skipped_time
+        status = self._stepper.step(dt, rate, r1, max_substeps)
+        if status == "overrun":
+            self._overrun = True
+            skipped = self._stepper.skipped_time - skipped0
+            self._skipped_angle2 += (max(abs(rate), abs(r1)) * skipped) ** 2
         self.time += dt
         self._since_reset += dt
         self.true_angle += 0.5 * (rate + r1) * dt
@@ -266,6 +306,8 @@ class GyroCore:
             validity = "start-up"
         else:
             validity = "ok"
+        if self._overrun and validity == "ok":
+            validity = "overrun"          # the compute budget cut a step since the last sample
         if validity == "ok" and self._thermal_coef > 0.0 and (
                 self._factor_time is None or self.time - self._factor_time >= FACTOR_PERIOD):
             self._thermal_factor = angle_diffusion_factor(self._model.flow, xhat,
@@ -296,6 +338,12 @@ class GyroCore:
         if not valid and self._lost_rate_var == 0.0:
             big = self._range() ** 2
             rate_var, angle_var = rate_var + big, angle_var + big
+        status = self._stepper.status
+        if self._overrun and status == "ok":
+            status = "overrun"
+            rate_var = max(rate_var, float(self._params["imu.unmeasured_axis_variance"]))
+        angle_var += self._skipped_angle2
+        self._overrun = False
         r = reading
         reading = Reading(r.major, r.quadrature, r.energy, r.momentum, r.modal_angle,
                           r.physical_angle, self._out_angle, out_rate, r.contact_amplitude)
@@ -303,7 +351,7 @@ class GyroCore:
                       true_angle=self.true_angle, ideal_rate=ideal, drift=ideal - rate,
                       rate_variance=min(rate_var, MAX_VARIANCE),
                       angle_variance=min(angle_var, MAX_VARIANCE),
-                      status=self._stepper.status, valid=valid, validity=validity)
+                      status=status, valid=valid, validity=validity)
 
     def _range(self) -> float:
         return float(self._params["readout.output_range"])
@@ -325,7 +373,14 @@ class GyroCore:
         return rate_var, angle_var
 
     def health(self, sample: Sample) -> Health:
-        """OK / WARN / ERROR for a sample (see :func:`~mrig_sim.sensor.readout.assess_health`)."""
-        return assess_health(sample.reading, sample.status, self._model.rest_growth_rate,
-                             sample.validity)
+        """OK / WARN / ERROR for a sample (see :func:`~mrig_sim.sensor.readout.assess_health`);
+        ERROR ``overrun`` when the compute budget cut a step short."""
+        health = assess_health(sample.reading, sample.status, self._model.rest_growth_rate,
+                               sample.validity)
+        if sample.status != "overrun":
+            return health
+        return Health("ERROR", (f"overrun: the compute budget cut integration steps short "
+                                f"({self.overruns} so far, {self.skipped_time:.3g} s not "
+                                f"integrated); the output is not valid (see README, Compute "
+                                f"budget)",) + tuple(health.messages))
 
