@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from mrig_sim.sensor.core import PHYSICS_NOISE_OFF
 from mrig_sim.cli.main import main
 from mrig_sim.dynamics.budget import (
     MAX_SUBSTEPS_PER_TICK,
@@ -21,7 +22,7 @@ from mrig_sim.params import ParameterError, ParameterSet
 from mrig_sim.sensor.budget import check_node_budget, predicted_scaling, structure_precheck
 from mrig_sim.sensor.core import GyroCore
 
-BASE = ParameterSet({})
+BASE = ParameterSet(PHYSICS_NOISE_OFF)     # deterministic variances (noise: docs/model.md 11-12)
 MODEL = GyroModel.from_parameters(BASE)
 
 FREEZING = [
@@ -110,8 +111,10 @@ def test_core_overrun_sample_is_flagged_and_uncertain():
     again = core.sample()
     assert again.status == "ok" and again.angle_variance >= (0.005 - 7.5e-4) ** 2
     core.reset()
-    core.advance(0.005, 1.0)
-    assert core.sample().angle_variance < 1e-6
+    for _ in range(20):         # past the demodulator's start-up (sample invalid until then)
+        core.advance(0.005, 1.0)
+        after = core.sample()
+    assert after.valid and after.angle_variance < 1e-6
 
 
 def test_scaled_structure_prediction_matches_the_solved_eigenproblem():

@@ -26,6 +26,7 @@ import rclpy  # noqa: E402
 from geometry_msgs.msg import TwistStamped, Vector3Stamped  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 
+from mrig_sim.sensor.core import PHYSICS_NOISE_OFF  # noqa: E402
 from mrig_sim.node.harness import NodeProcess, RunningNode, stamp_seconds, \
     write_params_file  # noqa: E402
 
@@ -321,13 +322,13 @@ def test_seeded_parameter_fuzz(tmp_path):
         counts = {"accepted": 0, "rejected": 0}
 
         def settle():
-            for _ in range(10):
+            for _ in range(30):     # ~1 s per diagnostics message; a mode_number re-solve takes seconds under load
                 probe.wait_for("diagnostics", 1, 3.0)
                 kv = probe.diagnostics()[2]
                 if kv.get("rebuild in progress") == "false" and \
                         kv.get("pending parameter change") == "none":
                     return
-            raise AssertionError(f"rebuild did not settle: {kv}")
+            raise AssertionError(f"rebuild did not settle: {kv}\n{run.output()[-4000:]}")
         for i in range(200):
             k = rng.choice([1, 1, 2, 3])
             chosen = {s.name: value_for(s) for s in rng.sample(specs, k)}
@@ -388,8 +389,8 @@ def test_analyze_angle_error_of_an_ideal_node_bag_with_topic_input(tmp_path):
     from mrig_sim.analysis.bagdata import read_bag
 
     bag = tmp_path / "topic_bag"
-    values = {"publish_rate": 100.0, "recording.enabled": True, "recording.path": str(bag),
-              "time.max_jump": 1.0}
+    values = {**PHYSICS_NOISE_OFF, "publish_rate": 100.0, "recording.enabled": True,
+              "recording.path": str(bag), "time.max_jump": 1.0}
     rates = [0.0, 0.8, 0.8, -0.5, 1.3, 1.3, 0.2, -1.1, -1.1, 0.0]
     with RunningNode(tmp_path, values, topics=("imu",)) as run:
         pub = run.probe.publisher(Vector3Stamped, "angular_rate")

@@ -81,7 +81,14 @@ def slow_flow_diffusion(system: ModalSystem, gap: float, temperature: float,
              * minv @ damping_matrix(system) @ minv.T)
     cov = np.kron(0.5 * (sigma + sigma.T), np.eye(2)) / (2.0 * system.omega ** 2
                                                           * system.nu ** 2)
-    return np.linalg.cholesky(cov)
+    try:
+        return np.linalg.cholesky(cov)
+    except np.linalg.LinAlgError:
+        # positive semi-definite in exact arithmetic; round-off (a subnormal temperature, a
+        # damping matrix with a zero eigenvalue) can make Cholesky fail: use the symmetric
+        # square root with the negative round-off clipped (B B^T = cov as well)
+        w, v = np.linalg.eigh(cov)
+        return v * np.sqrt(np.clip(w, 0.0, None))
 
 
 def pattern_rotation_direction(x: np.ndarray) -> np.ndarray:

@@ -33,6 +33,8 @@ Service ``~/reset`` (std_srvs/Trigger): re-initialise the standing wave and zero
 from __future__ import annotations
 
 import time
+import traceback
+from pathlib import Path
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -190,7 +192,9 @@ class GyroNode(RateSubscription, ParameterRules, Node):
             try:
                 callback()
             except Exception as exc:  # noqa: BLE001
-                self._callback_error = f"{callback.__name__} failed: {type(exc).__name__}: {exc}"
+                where = traceback.extract_tb(exc.__traceback__)[-1]
+                self._callback_error = (f"{callback.__name__} failed: {type(exc).__name__}: "
+                                        f"{exc} (at {Path(where.filename).name}:{where.lineno})")
                 self.get_logger().error(self._callback_error, throttle_duration_sec=_THROTTLE)
         return run
 

@@ -80,18 +80,25 @@ def check_geometry(outer_radius: float, inner_radius: float, gap: float) -> None
             f"allowed (0, {0.1 * a:g}) m")
 
 
+#: allowed E(T)/E0 and Q(T)/Q0: a linear temperature coefficient is a first-order model, used
+#: within a factor 2 (with the default Q coefficient -1/300 1/K: T_ref - 300 K .. T_ref + 150 K)
+TEMPERATURE_SCALE_RANGE = (0.5, 2.0)
+
+
 def check_temperature(values: Mapping[str, object]) -> None:
-    """E(T) and Q(T) = X0 (1 + tc (T - T_ref)) must stay positive."""
+    """E(T) and Q(T) = X0 (1 + tc (T - T_ref)) must stay within TEMPERATURE_SCALE_RANGE."""
     dt = float(values["environment.temperature"]) - float(
         values["environment.reference_temperature"])
     for tc_name, what in (("material.youngs_modulus_tc", "Young's modulus"),
                           ("resonator.quality_factor_tc", "quality factor")):
         scale = 1.0 + float(values[tc_name]) * dt
-        if not scale > 0.0:
+        if not TEMPERATURE_SCALE_RANGE[0] <= scale <= TEMPERATURE_SCALE_RANGE[1]:
             raise ParameterError(
-                f"environment.temperature: {values['environment.temperature']!r} K makes the "
-                f"{what} non-positive with {tc_name} = {values[tc_name]!r} 1/K (factor "
-                f"{scale:.3g}); keep 1 + tc (T - T_ref) > 0")
+                f"environment.temperature: {values['environment.temperature']!r} K (reference "
+                f"{values['environment.reference_temperature']!r} K) scales the {what} by "
+                f"{scale:.3g} with {tc_name} = {values[tc_name]!r} 1/K; the linear temperature "
+                f"model is used for 1 + tc (T - T_ref) in [{TEMPERATURE_SCALE_RANGE[0]}, "
+                f"{TEMPERATURE_SCALE_RANGE[1]}]")
 
 
 def _check_consistency(values: Mapping[str, object]) -> None:

@@ -161,7 +161,9 @@ class GyroCore:
         self._factor_time: float | None = None
         self._angle_coef = self._pickoff.channel_variance / eta2
         self._floor = self._pickoff.amplitude_floor(DECAYED_AMPLITUDE)
-        self._clip2 = (self._pickoff.full_scale / self._pickoff.gain) ** 2
+        gain = self._pickoff.gain     # amplitude at the ADC full scale, squared (inf: never)
+        clip = self._pickoff.full_scale / gain if gain > 0.0 else math.inf
+        self._clip2 = clip * clip if clip < 1e150 else math.inf
         self._rho_key: float | None = None
 
     def _reacquire(self) -> None:

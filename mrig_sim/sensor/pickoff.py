@@ -44,6 +44,8 @@ EPSILON_0 = 8.8541878128e-12
 ELECTRODES = 24
 #: the readout's amplitude floor is at least this many channel noise deviations
 FLOOR_SNR = 10.0
+#: cap of the demodulated channel variance [gap fraction^2] (see channel_variance)
+MAX_CHANNEL_VARIANCE = 1.0
 
 
 @dataclass(frozen=True)
@@ -82,13 +84,20 @@ class PickoffChain:
 
     @property
     def channel_psd(self) -> float:
-        """One-sided PSD of each demodulated slow amplitude [1/Hz]: 2 S_i / G^2."""
-        return 2.0 * self.current_psd / self.gain ** 2
+        """One-sided PSD of each demodulated slow amplitude [1/Hz]: 2 S_i / G^2.
+
+        G^2 is floored at 1e-300 A^2: a gain that underflows (e.g. readout.bias_voltage or a
+        dimension near 1e-300) gives an astronomically noisy, never a non-finite, channel --
+        the output is then flagged decayed and is clipped noise."""
+        return 2.0 * self.current_psd / max(self.gain * self.gain, 1e-300)
 
     @property
     def channel_variance(self) -> float:
-        """Variance of each demodulated slow amplitude after the low-pass: PSD pi B / 2."""
-        return self.channel_psd * math.pi * self.bandwidth / 2.0
+        """Variance of each demodulated slow amplitude after the low-pass: PSD pi B / 2
+        [gap fraction^2], capped at MAX_CHANNEL_VARIANCE (a channel noisier than the gap carries
+        no information; the cap keeps estimates finite, and the amplitude floor FLOOR_SNR x its
+        root then flags every sample decayed)."""
+        return min(self.channel_psd * math.pi * self.bandwidth / 2.0, MAX_CHANNEL_VARIANCE)
 
     def correlation(self, dt: float) -> float:
         """Correlation of the channel noise between samples dt [s] apart: exp(-2 pi B dt)."""
