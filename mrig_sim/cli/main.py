@@ -16,6 +16,7 @@ from mrig_sim.dynamics.errors import DynamicsError
 from mrig_sim.params import ParameterError
 from mrig_sim.resonator.errors import ResonatorError
 from mrig_sim.sensor.errors import SensorError
+from mrig_sim.sweep import command as sweep_command
 
 from . import analysis_commands, commands, figures_command
 
@@ -94,7 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --out: change a parameter at simulated time T [s] while running "
                         "(recorded as a ParameterEvent, as on the node); repeatable")
     p.set_defaults(func=commands.cmd_simulate)
-    for module in (figures_command, analysis_commands):
+    for module in (figures_command, analysis_commands, sweep_command):
         module.register(sub, _add_parameter_options)
     return parser
 

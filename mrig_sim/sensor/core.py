@@ -54,9 +54,11 @@ class Sample:
 class GyroCore:
     """See the module docstring.  Not thread-safe: call from one thread (the node's timer)."""
 
-    def __init__(self, params: Mapping[str, object] | None = None) -> None:
+    def __init__(self, params: Mapping[str, object] | None = None,
+                 model: GyroModel | None = None) -> None:
+        """``model`` (optional): the model already built for ``params`` (not re-built)."""
         self._params = params if isinstance(params, ParameterSet) else ParameterSet(params)
-        self._model = GyroModel.from_parameters(self._params)
+        self._model = model if model is not None else GyroModel.from_parameters(self._params)
         self._stepper = SlowFlowStepper(self._model.flow, self._model.initial_state(),
                                         self._model.max_step)
         self._readout = GyroReadout(self._model.coefficients.eta,

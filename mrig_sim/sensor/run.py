@@ -21,6 +21,7 @@ from scipy.integrate import solve_ivp
 from mrig_sim.dynamics.analytic import free_precession_rate, instantaneous_precession_rate
 from mrig_sim.dynamics.model import GyroModel
 from mrig_sim.dynamics.stepper import SlowFlowStepper
+from mrig_sim.resonator.reduction import ReducedBasis
 
 from .profiles import RateProfile
 from .readout import DECAYED_AMPLITUDE, readout_arrays
@@ -70,13 +71,15 @@ def _last_constant_window(profile: RateProfile, duration: float,
 
 def simulate(params: Mapping[str, object], profile: RateProfile, duration: float,
              output_rate: float = 1000.0, model: str = "averaged",
-             progress: Callable[[float], None] | None = None) -> RunResult:
+             progress: Callable[[float], None] | None = None,
+             basis: ReducedBasis | None = None) -> RunResult:
     """Run the gyro for ``duration`` s under ``profile``; samples at ``output_rate`` Hz.
 
     Stops early with status ``contact`` when the rim reaches the electrodes.  ``progress``
     (if given) is called with the simulated time after every output sample.  The readout
     (pattern angle, estimates, elements) is computed for all samples at the end, vectorised;
     it is the same arithmetic as :class:`~mrig_sim.sensor.readout.GyroReadout`.
+    ``basis`` (optional) is a Ritz reduction to reuse when the structure matches.
     """
     if not (math.isfinite(duration) and duration > 0):
         raise ValueError(f"--duration must be a positive number of seconds, got {duration!r}")
@@ -84,7 +87,7 @@ def simulate(params: Mapping[str, object], profile: RateProfile, duration: float
         raise ValueError(f"--output-rate must be a positive frequency in Hz, got {output_rate!r}")
     if model not in ("averaged", "full"):
         raise ValueError(f"--model must be 'averaged' or 'full', got {model!r}")
-    gyro = GyroModel.from_parameters(params)
+    gyro = GyroModel.from_parameters(params, basis=basis)
     n_out = int(math.floor(duration * output_rate + 1e-9))
     times = np.arange(n_out + 1) / output_rate
     x0 = gyro.initial_state()

@@ -1,0 +1,144 @@
+"""The metrics of one sweep run, measured with the existing batch API.
+
+* ``split_hz`` -- analytic: ``(f2 - f1)`` [Hz] of the linearised defect-split mode pair
+  (:meth:`ModalCoefficients.linear_frequencies`, as ``mrig-sim modes``).
+* ``lock_in_rate_rad_s`` -- analytic: the base rate [rad/s] below which the pattern locks,
+  ``max|F(theta)| / |eta|`` of the first-order phase reduction of the defects on the pumped
+  ideal-disk limit cycle (:func:`mrig_sim.analysis.figures.phase_reduction_for`); NaN when the
+  ideal disk has no stable pumped state at these voltages.
+* ``drift_deg_h`` and ``scale_factor_error_ppm`` -- simulated, rate-table style: the
+  protocol's profile is run as given (+) and mirrored (-, every rate negated) with
+  :func:`mrig_sim.sensor.run.simulate`; on the settled second half of the last constant-rate
+  segment (rate R) the mean rate output is ``w+`` and ``w-`` (modal slope / eta).  Then
+  drift (bias) = ``(w+ + w-)/2`` [deg/h] and scale-factor error =
+  ``((w+ - w-) / (2 R) - 1) * 1e6`` [ppm].  With R = 0 only the + run is made: drift = ``w+``,
+  scale-factor error NaN.  A window shorter than one pattern half-turn (pi / |eta R|)
+  averages the angle-dependent drift F(theta) over the angles it sweeps only, so both depend
+  on ``initial.pattern_angle`` relative to the defect axes (which a SPEC can vary).
+* ``arw_deg_rt_h`` -- simulated: a static segment (rate 0, ``protocol.static_duration``)
+  through :class:`mrig_sim.sensor.core.GyroCore` with its seeded noise, rate output sampled
+  every ``dt = 1/output_rate``; over the segment's second half (the first half lets the
+  pattern settle) ``N = std(diff(w, 2)) * sqrt(dt / 6)`` [rad/s^0.5], reported in deg/h^0.5.
+  White rate noise of density N gives independent rate samples of variance N^2/dt, so their
+  second differences ``w[k+1] - 2 w[k] + w[k-1]`` have variance 6 N^2/dt; differencing twice
+  removes a constant or linearly drifting rate (the pattern still settling towards a defect
+  axis), which leaves only its curvature.  Relative standard error about 1/sqrt(M) for M
+  samples (MA(2) differences): 10 % with the defaults (1 s at 200 Hz: 100 samples in the
+  second half).  It measures any white noise in the output, not only
+  ``noise.angle_random_walk``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from mrig_sim.dynamics.model import GyroModel
+from mrig_sim.resonator.reduction import ReducedBasis
+from mrig_sim.sensor.core import GyroCore
+from mrig_sim.sensor.profiles import RateProfile, parse_profile
+from mrig_sim.sensor.run import simulate
+
+from .spec import Protocol
+
+#: (rad/s) -> (deg/h)
+DEG_PER_H_PER_RAD_S = 180.0 / math.pi * 3600.0
+#: (rad/s^0.5) -> (deg/h^0.5): sqrt(h) = 60 sqrt(s)
+DEG_RT_H_PER_RAD_RT_S = 180.0 / math.pi * 60.0
+#: status ranking: the worst of a run's segments is the run's status
+STATUS_RANK = {"ok": 0, "decayed": 1, "contact": 2, "error": 3, "invalid": 4}
+
+
+@dataclass
+class Measurement:
+    """Metrics of one run (NaN where not measured) with its status and a one-line message."""
+
+    values: dict[str, float]
+    status: str = "ok"
+    message: str = ""
+
+    def worsen(self, status: str, message: str) -> None:
+        if STATUS_RANK.get(status, 3) > STATUS_RANK.get(self.status, 3):
+            self.status, self.message = status, message
+
+
+def mirrored(profile: RateProfile) -> RateProfile:
+    """The same profile with every rate negated (the rate table turned the other way)."""
+    return replace(profile, spec=f"-({profile.spec})", values=-profile.values,
+                   amplitude=-profile.amplitude, offset=-profile.offset)
+
+
+def lock_in_rate(params: Mapping[str, object], basis: ReducedBasis) -> float:
+    """Analytic lock-in rate [rad/s] (phase reduction); NaN without a stable pumped state."""
+    from mrig_sim.analysis.figures import phase_reduction_for  # noqa: PLC0415 (heavy module)
+
+    red = phase_reduction_for(params, basis)
+    return math.nan if red is None else float(red.lock_in_rate)
+
+
+def _output_rate(params: Mapping[str, object], profile: RateProfile, protocol: Protocol,
+                 basis: ReducedBasis, m: Measurement) -> tuple[float, float]:
+    """(mean rate output [rad/s], segment rate R [rad/s]) of one simulate() run."""
+    res = simulate(params, profile, protocol.duration, output_rate=protocol.output_rate,
+                   basis=basis)
+    if res.status != "ok":
+        m.worsen(res.status, res.message)
+    seg = res.summary["rate_segment"]
+    if seg is None:
+        m.worsen("error", f"rate profile {profile.spec!r} has no constant-rate segment to "
+                          f"measure drift and scale factor on")
+        return math.nan, math.nan
+    eta = res.model.coefficients.eta
+    return res.summary["measured_precession_rate_rad_s"] / eta, float(seg["true_rate_rad_s"])
+
+
+def _drift_and_scale_factor(params: Mapping[str, object], protocol: Protocol,
+                            basis: ReducedBasis, m: Measurement) -> tuple[float, float]:
+    profile = parse_profile(protocol.rate_profile, protocol.duration)
+    w_plus, rate = _output_rate(params, profile, protocol, basis, m)
+    if not math.isfinite(rate):
+        return math.nan, math.nan
+    if rate == 0.0:
+        return w_plus * DEG_PER_H_PER_RAD_S, math.nan
+    w_minus, _ = _output_rate(params, mirrored(profile), protocol, basis, m)
+    bias = 0.5 * (w_plus + w_minus)
+    scale = (w_plus - w_minus) / (2.0 * rate)
+    return bias * DEG_PER_H_PER_RAD_S, (scale - 1.0) * 1e6
+
+
+def static_arw(params: Mapping[str, object], model: GyroModel, protocol: Protocol,
+               m: Measurement) -> float:
+    """ARW [deg/h^0.5] from the static segment (see the module docstring)."""
+    core = GyroCore(params, model=model)
+    dt = 1.0 / protocol.output_rate
+    n = int(round(protocol.static_duration * protocol.output_rate))
+    rates = np.empty(n)
+    for k in range(n):
+        status = core.advance(dt, 0.0)
+        rates[k] = core.sample().reading.estimated_rate
+        if status != "ok":
+            m.worsen(status, f"static segment: {status} at t = {(k + 1) * dt:.6g} s")
+            return math.nan
+    tail = rates[n // 2:]
+    return float(np.std(np.diff(tail, 2)) * math.sqrt(dt / 6.0)) * DEG_RT_H_PER_RAD_RT_S
+
+
+def measure(params: Mapping[str, object], protocol: Protocol, metrics: tuple[str, ...],
+            basis: ReducedBasis) -> Measurement:
+    """Every requested numeric metric of one run (``params``: a validated ParameterSet)."""
+    m = Measurement({})
+    model = GyroModel.from_parameters(params, basis=basis)
+    if "split_hz" in metrics:
+        f1, f2 = model.coefficients.linear_frequencies()
+        m.values["split_hz"] = abs(f2 - f1) / (2.0 * math.pi)
+    if "lock_in_rate_rad_s" in metrics:
+        m.values["lock_in_rate_rad_s"] = lock_in_rate(params, model.basis)
+    if "drift_deg_h" in metrics or "scale_factor_error_ppm" in metrics:
+        drift, sf = _drift_and_scale_factor(params, protocol, model.basis, m)
+        m.values["drift_deg_h"], m.values["scale_factor_error_ppm"] = drift, sf
+    if "arw_deg_rt_h" in metrics:
+        m.values["arw_deg_rt_h"] = static_arw(params, model, protocol, m)
+    return m

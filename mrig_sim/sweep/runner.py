@@ -1,0 +1,107 @@
+"""The chunk runner: runs ``[start, stop)`` of a sweep and returns their rows as an Arrow table.
+
+This is the one seam a later ensemble kernel replaces: the engine calls a
+:data:`ChunkRunner` ``runner(spec, start, stop) -> pyarrow.Table`` and nothing else touches
+the physics.  :func:`run_chunk` (the default) steps the runs one by one with the existing
+batch API (:mod:`mrig_sim.sweep.metrics`); an ensemble kernel would instead sample the same
+runs (:func:`~mrig_sim.sweep.sampling.sample_run`) and step them together, returning a table
+of the same :func:`table_schema`.
+"""
+
+from __future__ import annotations
+
+import math
+import traceback
+from collections import OrderedDict
+from collections.abc import Callable
+
+import pyarrow as pa
+
+from mrig_sim.params import ParameterError, ParameterSet
+from mrig_sim.params import schema as param_schema
+from mrig_sim.resonator.parameters import ResonatorConfig
+from mrig_sim.resonator.reduction import ReducedBasis, reduce_structure
+
+from .metrics import measure
+from .sampling import sample_run
+from .spec import NUMERIC_METRICS, SweepSpec
+
+#: ``runner(spec, start, stop)`` -> the rows of runs start..stop-1 (see the module docstring)
+ChunkRunner = Callable[[SweepSpec, int, int], pa.Table]
+#: Ritz reductions kept per worker process (a geometry change costs 40-60 ms)
+BASIS_CACHE_SIZE = 8
+_BASES: OrderedDict[tuple, ReducedBasis] = OrderedDict()
+
+_ARROW_TYPES = {"float": pa.float64(), "int": pa.int64(), "str": pa.string(),
+                "bool": pa.bool_()}
+
+
+def table_schema(spec: SweepSpec) -> pa.Schema:
+    """Columns of results.parquet: run, seed, sampled parameters, metrics, status, pass."""
+    specs = param_schema.SPECS_BY_NAME
+    fields = [pa.field("run", pa.int64()), pa.field("seed", pa.int64())]
+    fields += [pa.field(n, _ARROW_TYPES[specs[n].kind]) for n in spec.varied_names]
+    fields += [pa.field(m, pa.float64()) for m in spec.metrics if m in NUMERIC_METRICS]
+    fields += [pa.field("status", pa.string()), pa.field("message", pa.string()),
+               pa.field("pass", pa.bool_())]
+    return pa.schema(fields)
+
+
+def _basis_for(params: ParameterSet) -> ReducedBasis:
+    config = ResonatorConfig.from_parameters(params)
+    key = (config.geometry, config.material, config.mode_number)
+    basis = _BASES.get(key)
+    if basis is None:
+        basis = reduce_structure(config.geometry, config.material, config.mode_number)
+        _BASES[key] = basis
+        while len(_BASES) > BASIS_CACHE_SIZE:
+            _BASES.popitem(last=False)
+    else:
+        _BASES.move_to_end(key)
+    return basis
+
+
+def passes(spec: SweepSpec, status: str, values: dict[str, float]) -> bool:
+    """True when the run is ``ok`` and every limited metric is inside its [low, high]."""
+    if status != "ok":
+        return False
+    for name, lo, hi in spec.limits:
+        v = values.get(name, math.nan)
+        if not math.isfinite(v):
+            return False
+        if (not math.isnan(lo) and v < lo) or (not math.isnan(hi) and v > hi):
+            return False
+    return True
+
+
+def run_one(spec: SweepSpec, run: int) -> dict[str, object]:
+    """The row of run ``run``: sampled values, metrics, status, message, pass."""
+    sampled, noise_seed = sample_run(spec.seed, run, spec.vary)
+    row: dict[str, object] = {"run": run, "seed": noise_seed, **sampled}
+    numeric = [m for m in spec.metrics if m in NUMERIC_METRICS]
+    values = dict.fromkeys(numeric, math.nan)
+    try:
+        params = ParameterSet({**spec.base, **sampled, "seed": noise_seed})
+    except ParameterError as exc:
+        status, message = "invalid", str(exc)
+    else:
+        try:
+            m = measure(params, spec.protocol, spec.metrics, _basis_for(params))
+        except Exception as exc:         # noqa: BLE001 -- one bad run must not stop a sweep
+            status = "error"
+            message = f"{type(exc).__name__}: {exc} ({traceback.format_exc(limit=-1).strip()})"
+        else:
+            status, message = m.status, m.message
+            values.update({k: v for k, v in m.values.items() if k in values})
+    for k, v in values.items():
+        if not math.isfinite(v):
+            values[k] = math.nan            # never inf in the results
+    row.update(values)
+    row.update(status=status, message=message, **{"pass": passes(spec, status, values)})
+    return row
+
+
+def run_chunk(spec: SweepSpec, start: int, stop: int) -> pa.Table:
+    """The default :data:`ChunkRunner`: runs start..stop-1 one after the other."""
+    rows = [run_one(spec, i) for i in range(start, stop)]
+    return pa.Table.from_pylist(rows, schema=table_schema(spec))
