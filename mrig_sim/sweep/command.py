@@ -55,10 +55,13 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary, indent=2, sort_keys=True))
         return 0
-    rate = run.runs_run / run.wall_s if run.wall_s > 0 else float("nan")
-    print(f"sweep: {spec.runs} runs in {run.chunks_total} chunks of {run.chunk_size}; this call "
-          f"ran {run.runs_run} runs ({run.chunks_run} chunks) on {run.workers} workers in "
-          f"{run.wall_s:.1f} s ({rate:.2f} runs/s)")
+    head = f"sweep: {spec.runs} runs in {run.chunks_total} chunks of {run.chunk_size}; "
+    if run.chunks_run == 0:
+        print(head + "every chunk was done already (results re-assembled)")
+    else:
+        print(head + f"this call ran {run.runs_run} runs ({run.chunks_run} chunks) on "
+                     f"{run.workers} workers in {run.wall_s:.1f} s "
+                     f"({run.runs_run / run.wall_s:.2f} runs/s)")
     print(summary_table(spec, summary))
     print(f"wrote {out / RESULTS}, {out / SUMMARY}, {out / 'histograms.png'}, "
           f"{out / 'yield_vs_tolerance.png'}")

@@ -5,9 +5,10 @@
   :data:`QUANTILES` (NaN -> null).
 * ``histograms.png`` -- one histogram per numeric metric (log10 axis when the values are
   positive and span more than two decades), limits as vertical lines.
-* ``yield_vs_tolerance.png`` -- left: yield against each limit's upper bound (every other
-  limit held); right: yield of the runs whose sampled value is within a tolerance ``t`` of
-  the nominal (``|x - mean|`` for normal, ``x`` itself for lognormal amplitudes) against t.
+* ``yield_vs_tolerance.png`` -- first panel: yield against each limit's upper bound (every
+  other limit held); then one panel per normal or lognormal parameter: the yield of the runs
+  whose sampled value is within a tolerance ``t`` (``|x - mean|`` for normal, ``x`` itself for
+  lognormal amplitudes) against t, i.e. the yield a tighter fabrication tolerance would give.
 """
 
 from __future__ import annotations
@@ -164,7 +165,12 @@ def _passes_except(spec: SweepSpec, table: pa.Table, skip: str) -> np.ndarray:
 def plot_yield(spec: SweepSpec, table: pa.Table, path: Path) -> Path:
     plt = _pyplot()
     n = table.num_rows
-    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2))
+    tolerance = [(name, dist) for name, dist in spec.vary if dist.kind in ("normal", "lognormal")]
+    panels = 1 + len(tolerance)
+    cols = min(3, panels)
+    rows = math.ceil(panels / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 3.6 * rows), squeeze=False)
+    left = axes.flat[0]
     for i, (name, lo, hi) in enumerate(spec.limits):
         v = table.column(name).to_numpy(zero_copy_only=False).astype(float)
         base = _passes_except(spec, table, name) & np.isfinite(v)
@@ -173,39 +179,38 @@ def plot_yield(spec: SweepSpec, table: pa.Table, path: Path) -> Path:
         vals = np.sort(v[base])
         if vals.size == 0:
             continue
-        y = np.arange(1, vals.size + 1) / n
-        left.step(vals, y, where="post", color=f"C{i}", label=name)
+        left.step(vals, np.arange(1, vals.size + 1) / n, where="post", color=f"C{i}", label=name)
         if math.isfinite(hi):
             left.axvline(hi, color=f"C{i}", ls="--", lw=0.8)
         if _log_axis(vals):
             left.set_xscale("log")
     left.set_xlabel("upper limit of the metric (dashed: the SPEC's)")
     left.set_ylabel("yield")
-    left.set_ylim(0, 1.02)
-    left.set_title("yield against a limit")
+    left.set_title("yield against a limit", fontsize=10)
     passed = table.column("pass").to_numpy(zero_copy_only=False).astype(bool)
-    for i, (name, dist) in enumerate(spec.vary):
-        if dist.kind not in ("normal", "lognormal"):
-            continue
+    first = max(10, n // 20)        # fewer runs within t than this: too noisy to draw
+    for ax, (name, dist) in zip(list(axes.flat)[1:], tolerance, strict=False):
         x = table.column(name).to_numpy(zero_copy_only=False).astype(float)
         dev = np.abs(x - dist.args[0]) if dist.kind == "normal" else np.abs(x)
         order = np.argsort(dev)
         tol, good = dev[order], passed[order]
-        within = np.arange(1, n + 1)
-        right.plot(tol, np.cumsum(good) / within, color=f"C{i}",
-                   label=f"{name} ({'|x - mean|' if dist.kind == 'normal' else 'x'} <= t)")
+        curve = np.cumsum(good) / np.arange(1, n + 1)
+        ax.plot(tol[first - 1:], curve[first - 1:], color="C2")
         if _log_axis(tol[tol > 0]):
-            right.set_xscale("log")
-    right.set_xlabel("tolerance t on the sampled parameter")
-    right.set_ylabel("yield of the runs within t")
-    right.set_ylim(0, 1.02)
-    right.set_title("yield against a fabrication tolerance")
-    for ax in (left, right):
+            ax.set_xscale("log")
+        ax.set_xlabel(f"tolerance t: {'|x - mean|' if dist.kind == 'normal' else 'x'} <= t")
+        ax.set_ylabel("yield of the runs within t")
+        ax.set_title(name, fontsize=10)
+    for ax in list(axes.flat)[:panels]:
+        ax.set_ylim(0, 1.02)
+        ax.grid(alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=7)
-        ax.grid(alpha=0.3)
+    for ax in list(axes.flat)[panels:]:
+        ax.axis("off")
+    fig.suptitle(f"{n} runs, yield {np.mean(passed):.3f}", fontsize=11)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
 

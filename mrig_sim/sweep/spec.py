@@ -46,7 +46,7 @@ NUMERIC_METRICS: tuple[str, ...] = tuple(m for m in METRICS if m != "status")
 #: parameters a SPEC may not set: the per-run noise seed comes from SeedSequence spawning
 RESERVED_PARAMETERS: frozenset[str] = frozenset({"seed"})
 #: runs per chunk (one Dask task) when --chunk-size is not given (README: overhead here)
-DEFAULT_CHUNK_SIZE = 16
+DEFAULT_CHUNK_SIZE = 8
 #: the largest number of runs one SPEC may ask for (a 64-bit spawn key never overflows)
 MAX_RUNS = 100_000_000
 TOP_KEYS = ("runs", "seed", "parameters", "vary", "protocol", "metrics", "limits")

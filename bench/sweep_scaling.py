@@ -1,0 +1,103 @@
+"""Benchmark of ``mrig-sim sweep``: runs per second against workers (1, 2) and chunk size, and
+the scheduler overhead at the default chunk size.  Run it in the loopback-only namespace:
+
+    tools/netns_run.sh .venv/bin/python bench/sweep_scaling.py [--quick]
+
+Two workloads: ``full`` (the issue's protocol: constant 1 rad/s for 2 s simulated, all
+metrics: two simulate() runs + a 1 s static ARW segment + the analytic split and lock-in)
+and ``analytic`` (split and lock-in only: no time stepping, ~10 ms per run, where the
+per-task cost of the scheduler shows).  For each: the per-run cost in this process without
+Dask, then a LocalCluster (127.0.0.1, single-threaded worker processes) per worker count,
+``run_sweep`` per chunk size, and
+
+    overhead = 1 - (sum of the runner's own time over the chunks) / (workers x wall)
+
+i.e. the share of worker time not spent inside runs (scheduling, transfers, the chunk
+files, idle tails).  Prints numbers and ratios only; no pass/fail.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+from distributed import Client, LocalCluster
+
+from mrig_sim.sweep.engine import run_sweep
+from mrig_sim.sweep.runner import run_chunk
+from mrig_sim.sweep.spec import DEFAULT_CHUNK_SIZE, parse_spec
+
+BASE = {
+    "seed": 1,
+    "parameters": {"noise.angle_random_walk": 2.9e-6},
+    "vary": {"defects.density_amplitude": {"dist": "lognormal", "mean": -21.0, "sigma": 1.0},
+             "defects.density_angle": {"dist": "uniform", "low": 0.0, "high": 6.283185307},
+             "resonator.quality_factor": {"dist": "normal", "mean": 68230, "std": 3000}},
+    "protocol": {"rate_profile": "constant:1", "duration": 2.0, "static_duration": 1.0,
+                 "output_rate": 200},
+}
+WORKLOADS = {
+    "full": {"metrics": ["split_hz", "lock_in_rate_rad_s", "drift_deg_h",
+                         "scale_factor_error_ppm", "arw_deg_rt_h", "status"]},
+    "analytic": {"metrics": ["split_hz", "lock_in_rate_rad_s", "status"]},
+}
+#: the issue's target with the (future) compiled ensemble kernel
+TARGET_RUNS_PER_S_PER_WORKER = 100.0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer runs (noisier)")
+    args = ap.parse_args()
+    runs = {"full": 16 if args.quick else 32, "analytic": 128 if args.quick else 384}
+    chunks = (1, 4, DEFAULT_CHUNK_SIZE)
+    print(f"sweep_scaling: chunk sizes {chunks} (default {DEFAULT_CHUNK_SIZE}), workers 1, 2")
+    per_run = {}
+    for name, extra in WORKLOADS.items():
+        spec = parse_spec({**BASE, **extra, "runs": 8})
+        run_chunk(spec, 0, 1)                      # imports, Ritz reduction cache
+        t0 = time.perf_counter()
+        run_chunk(spec, 0, 8)
+        per_run[name] = (time.perf_counter() - t0) / 8
+        print(f"  {name:8s}: {per_run[name] * 1e3:8.1f} ms per run in-process, no Dask "
+              f"({1 / per_run[name]:.1f} runs/s/core)")
+    gap = TARGET_RUNS_PER_S_PER_WORKER * per_run["full"]
+    print(f"  target >= {TARGET_RUNS_PER_S_PER_WORKER:g} runs of 2 s per wall-second per worker "
+          f"needs <= {1e3 / TARGET_RUNS_PER_S_PER_WORKER:g} ms per run: the batch API is "
+          f"{gap:.0f}x slower")
+    rows = []
+    for workers in (1, 2):
+        t0 = time.perf_counter()
+        with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                          host="127.0.0.1", dashboard_address=None) as lc, Client(lc):
+            startup = time.perf_counter() - t0
+            print(f"LocalCluster with {workers} worker(s): up in {startup:.2f} s")
+            for name, extra in WORKLOADS.items():
+                spec = parse_spec({**BASE, **extra, "runs": runs[name]})
+                for k in chunks:
+                    with tempfile.TemporaryDirectory() as tmp:
+                        r = run_sweep(spec, Path(tmp) / "out", scheduler=lc.scheduler_address,
+                                      chunk_size=k, quiet=True)
+                    rate = r.runs_run / r.wall_s
+                    per_task = (r.workers * r.wall_s - r.compute_s) / r.chunks_run
+                    rows.append((name, workers, k, rate, r.overhead_fraction, per_task))
+                    print(f"  {name:8s} chunk {k:3d}: {r.runs_run:4d} runs in {r.wall_s:6.2f} s "
+                          f"= {rate:7.2f} runs/s ({rate / workers:6.2f} per worker), overhead "
+                          f"{100 * r.overhead_fraction:5.1f} %, {per_task * 1e3:6.1f} ms of "
+                          f"worker time per task outside runs")
+    print("ratios:")
+    for name in WORKLOADS:
+        for k in chunks:
+            one = next(r for r in rows if r[:3] == (name, 1, k))
+            two = next(r for r in rows if r[:3] == (name, 2, k))
+            print(f"  {name:8s} chunk {k:3d}: 2 workers / 1 worker = {two[3] / one[3]:.2f}x")
+    default = [r for r in rows if r[2] == DEFAULT_CHUNK_SIZE]
+    for name, workers, k, rate, overhead, per_task in default:
+        print(f"  default chunk {k}, {name}, {workers} worker(s): overhead {100 * overhead:.1f} % "
+              f"(aim < 10 %)")
+
+
+if __name__ == "__main__":
+    main()
