@@ -19,6 +19,7 @@ files, idle tails).  Prints numbers and ratios only; no pass/fail.
 from __future__ import annotations
 
 import argparse
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -53,7 +54,8 @@ def main() -> None:
     args = ap.parse_args()
     runs = {"full": 16 if args.quick else 32, "analytic": 128 if args.quick else 384}
     chunks = (1, 4, DEFAULT_CHUNK_SIZE)
-    print(f"sweep_scaling: chunk sizes {chunks} (default {DEFAULT_CHUNK_SIZE}), workers 1, 2")
+    print(f"sweep_scaling: chunk sizes {chunks} (default {DEFAULT_CHUNK_SIZE}), workers 1, 2; "
+          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     per_run = {}
     for name, extra in WORKLOADS.items():
         spec = parse_spec({**BASE, **extra, "runs": 8})
@@ -93,6 +95,7 @@ def main() -> None:
             one = next(r for r in rows if r[:3] == (name, 1, k))
             two = next(r for r in rows if r[:3] == (name, 2, k))
             print(f"  {name:8s} chunk {k:3d}: 2 workers / 1 worker = {two[3] / one[3]:.2f}x")
+    print(f"load average at the end {os.getloadavg()[0]:.1f}")
     default = [r for r in rows if r[2] == DEFAULT_CHUNK_SIZE]
     for name, workers, k, rate, overhead, per_task in default:
         print(f"  default chunk {k}, {name}, {workers} worker(s): overhead {100 * overhead:.1f} % "
