@@ -244,3 +244,19 @@ def test_summary_yield_and_quantiles():
     # Wilson interval of 50 / 100: 0.5 +- 0.0961 (textbook value)
     a, b = report.wilson_interval(50, 100)
     assert a == pytest.approx(0.4038, abs=1e-4) and b == pytest.approx(0.5962, abs=1e-4)
+
+
+@pytest.mark.parametrize("extra, needle", [
+    (["--chunk-size", "0"], "--chunk-size: 0 is out of range"),
+    (["--workers", "2", "--scheduler", "tcp://127.0.0.1:8786"], "--workers sizes the local"),
+    (["--scheduler", "127.0.0.1:8786"], "expected an address such as tcp://"),
+])
+def test_bad_engine_options_exit_2_and_write_nothing(tmp_path, capsys, extra, needle):
+    """Checked before any cluster starts or connects (so no network is touched here)."""
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(yaml.safe_dump(SMALL))
+    out = tmp_path / "out"
+    code = main(["sweep", str(spec), "--out", str(out), "--quiet", *extra])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and needle in err[0], err
+    assert not out.exists()

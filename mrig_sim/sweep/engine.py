@@ -108,8 +108,8 @@ def _manifest(spec: SweepSpec, chunk_size: int) -> dict:
             "chunk_size": chunk_size, "spec": spec.canonical()}
 
 
-def prepare_output(out: Path, spec: SweepSpec, chunk_size: int, resume: bool) -> None:
-    """Create DIR (or check it for --resume) and write the manifest."""
+def check_output(out: Path, spec: SweepSpec, chunk_size: int, resume: bool) -> None:
+    """Refuse a DIR that holds another sweep (or any sweep, without --resume); writes nothing."""
     import json  # noqa: PLC0415
 
     manifest_path = out / MANIFEST
@@ -128,12 +128,20 @@ def prepare_output(out: Path, spec: SweepSpec, chunk_size: int, resume: bool) ->
                 raise SweepError(f"--resume: the {what} differs from the sweep in {out} "
                                  f"({have.get(key)!r} there); use the same SPEC and "
                                  f"--chunk-size {have.get('chunk_size')}")
-    elif out.exists() and any(out.iterdir()):
+    elif out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise SweepError(f"--out {out}: exists and is not an (empty) sweep directory")
+
+
+def init_output(out: Path, spec: SweepSpec, chunk_size: int) -> None:
+    """Create DIR/chunks and write the manifest (atomically) if it is not there yet."""
+    import json  # noqa: PLC0415
+
     (out / CHUNK_DIR).mkdir(parents=True, exist_ok=True)
+    manifest_path = out / MANIFEST
     if not manifest_path.exists():
         tmp = manifest_path.with_name(f".{MANIFEST}.tmp")
-        tmp.write_text(json.dumps(want, indent=2, sort_keys=True, allow_nan=True) + "\n")
+        tmp.write_text(json.dumps(_manifest(spec, chunk_size), indent=2, sort_keys=True,
+                                  allow_nan=True) + "\n")
         os.replace(tmp, manifest_path)
 
 
@@ -208,12 +216,15 @@ def run_sweep(spec: SweepSpec, out: Path, scheduler: str | None = None,
               workers: int | None = None, chunk_size: int | None = None,
               resume: bool = False, quiet: bool = False,
               runner: ChunkRunner = run_chunk) -> SweepRun:
-    """Run every unfinished chunk of ``spec`` on Dask and write DIR/results.parquet."""
+    """Run every unfinished chunk of ``spec`` on Dask and write DIR/results.parquet.
+
+    Nothing is written before the cluster is up, so a bad --scheduler leaves DIR as it was.
+    """
     k_size = DEFAULT_CHUNK_SIZE if chunk_size is None else chunk_size
     if k_size < 1:
         raise SweepError(f"--chunk-size: {k_size} is out of range; expected >= 1")
     out = Path(out)
-    prepare_output(out, spec, k_size, resume)
+    check_output(out, spec, k_size, resume)
     bounds = chunk_bounds(spec.runs, k_size)
     todo = [k for k, (lo, hi) in enumerate(bounds)
             if _read_chunk(chunk_path(out, k), lo, hi) is None]
@@ -224,6 +235,8 @@ def run_sweep(spec: SweepSpec, out: Path, scheduler: str | None = None,
         from distributed import as_completed  # noqa: PLC0415
 
         with dask_client(scheduler, workers) as (client, n_workers):
+            # after the cluster is up: a failed start writes nothing
+            init_output(out, spec, k_size)
             token = uuid.uuid4().hex[:8]
             show = not quiet and sys.stderr.isatty()
             bar = tqdm(total=spec.runs, initial=done_runs, unit="run", desc="sweep",
