@@ -26,6 +26,8 @@ setup(
         'mcap',
         'rosbags',
         'tqdm',
+        'dask[distributed]',
+        'pyarrow',
     ],
     extras_require={
         # `colcon test` runs pytest only when this extra lists it.

@@ -260,3 +260,16 @@ def test_bad_engine_options_exit_2_and_write_nothing(tmp_path, capsys, extra, ne
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and needle in err[0], err
     assert not out.exists()
+
+
+def test_sweep_runner_imports_no_rclpy():
+    """The chunk runner is core code (it runs on Dask workers without a ROS install)."""
+    import subprocess
+    import sys
+
+    code = ("import sys\nimport mrig_sim.sweep.runner, mrig_sim.sweep.engine, "
+            "mrig_sim.sweep.report\nprint(any(m == 'rclpy' or m.startswith('rclpy.') "
+            "for m in sys.modules))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.strip()
+    assert out == "False"
