@@ -97,6 +97,14 @@ def test_resume_runs_only_missing_chunks(tmp_path, cluster, capsys, reference):
     done = run_sweep(spec, out, scheduler=lc.scheduler_address, chunk_size=2, resume=True,
                      quiet=True)
     assert done.chunks_run == 0
+    # a chunk file holding other runs (here: a copy of chunk 0, i.e. duplicate rows) and a
+    # truncated one are not taken as done: both chunks run again, no row appears twice
+    chunk_path(out, 2).write_bytes(chunk_path(out, 0).read_bytes())
+    chunk_path(out, 3).write_bytes(chunk_path(out, 3).read_bytes()[:100])
+    fixed = run_sweep(spec, out, scheduler=lc.scheduler_address, chunk_size=2, resume=True,
+                      quiet=True)
+    assert fixed.chunks_run == 2
+    assert pq.read_table(out / "results.parquet").equals(reference)
     # without --resume, or with another SPEC or chunk size, the directory is refused (exit 2)
     spec_path = _spec_file(tmp_path, TREE)
     other = _spec_file(tmp_path, {**TREE, "seed": 6}, "other.yaml")
