@@ -273,3 +273,24 @@ def test_sweep_runner_imports_no_rclpy():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.strip()
     assert out == "False"
+
+
+def test_a_run_that_raises_is_an_error_row(monkeypatch):
+    """Fault injection: an exception inside one run's measurement becomes status 'error'
+    with a one-line message; the other runs of the chunk are unaffected."""
+    from mrig_sim.sweep import runner
+
+    real = runner.measure
+    spec = parse_spec(_with(metrics=["split_hz", "status"], limits={}))
+
+    def flaky(params, *args):
+        if params["seed"] == sample_run(spec.seed, 1, spec.vary)[1]:
+            raise RuntimeError("injected\nfailure")
+        return real(params, *args)
+
+    monkeypatch.setattr(runner, "measure", flaky)
+    rows = run_chunk(spec, 0, 3).to_pylist()
+    assert [r["status"] for r in rows] == ["ok", "error", "ok"]
+    assert rows[1]["message"].startswith("RuntimeError: injected failure (at ")
+    assert "\n" not in rows[1]["message"] and rows[1]["pass"] is False
+    assert math.isnan(rows[1]["split_hz"]) and rows[0]["split_hz"] > 0

@@ -14,6 +14,7 @@ import math
 import traceback
 from collections import OrderedDict
 from collections.abc import Callable
+from pathlib import Path
 
 import pyarrow as pa
 
@@ -89,7 +90,9 @@ def run_one(spec: SweepSpec, run: int) -> dict[str, object]:
             m = measure(params, spec.protocol, spec.metrics, _basis_for(params))
         except Exception as exc:         # noqa: BLE001 -- one bad run must not stop a sweep
             status = "error"
-            message = f"{type(exc).__name__}: {exc} ({traceback.format_exc(limit=-1).strip()})"
+            frame = traceback.extract_tb(exc.__traceback__)[-1]
+            message = (f"{type(exc).__name__}: {exc} (at {Path(frame.filename).name}:"
+                       f"{frame.lineno})").replace("\n", " ")
         else:
             status, message = m.status, m.message
             values.update({k: v for k, v in m.values.items() if k in values})
