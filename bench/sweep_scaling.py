@@ -13,7 +13,10 @@ Dask, then a LocalCluster (127.0.0.1, single-threaded worker processes) per work
     overhead = 1 - (sum of the runner's own time over the chunks) / (workers x wall)
 
 i.e. the share of worker time not spent inside runs (scheduling, transfers, the chunk
-files, idle tails).  Prints numbers and ratios only; no pass/fail.
+files, idle tails).  Dask's task stream splits it: ``gaps`` = worker idle time between two
+consecutive tasks on the same worker (the scheduler's round trip: result to the client, next
+task to the worker) and ``tail`` = workers idle at the start and the end because the chunks do
+not divide evenly.  Prints numbers and ratios only; no pass/fail.
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from distributed import Client, LocalCluster
+from distributed import Client, LocalCluster, get_task_stream
 
 from mrig_sim.sweep.engine import run_sweep
 from mrig_sim.sweep.runner import run_chunk
@@ -48,11 +51,32 @@ WORKLOADS = {
 TARGET_RUNS_PER_S_PER_WORKER = 100.0
 
 
+def split_idle(records: list[dict], workers: int) -> tuple[float, float]:
+    """(gaps, tail) as fractions of workers x span, from Dask task-stream records."""
+    per_worker: dict[str, list[tuple[float, float]]] = {}
+    for rec in records:
+        for ss in rec.get("startstops", ()):
+            if ss.get("action") == "compute":
+                per_worker.setdefault(rec["worker"], []).append((ss["start"], ss["stop"]))
+    if not per_worker:
+        return float("nan"), float("nan")
+    start = min(a for iv in per_worker.values() for a, _ in iv)
+    stop = max(b for iv in per_worker.values() for _, b in iv)
+    span = workers * (stop - start)
+    gaps = tail = 0.0
+    for iv in per_worker.values():
+        iv.sort()
+        gaps += sum(max(0.0, b[0] - a[1]) for a, b in zip(iv[:-1], iv[1:], strict=True))
+        tail += (iv[0][0] - start) + (stop - iv[-1][1])
+    tail += (workers - len(per_worker)) * (stop - start)       # a worker that got no task
+    return gaps / span, tail / span
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer runs (noisier)")
     args = ap.parse_args()
-    runs = {"full": 16 if args.quick else 32, "analytic": 128 if args.quick else 384}
+    runs = {"full": 16 if args.quick else 48, "analytic": 128 if args.quick else 384}
     chunks = (1, 4, DEFAULT_CHUNK_SIZE)
     print(f"sweep_scaling: chunk sizes {chunks} (default {DEFAULT_CHUNK_SIZE}), workers 1, 2; "
           f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
@@ -73,22 +97,24 @@ def main() -> None:
     for workers in (1, 2):
         t0 = time.perf_counter()
         with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                          host="127.0.0.1", dashboard_address=None) as lc, Client(lc):
+                          host="127.0.0.1", dashboard_address=None) as lc, Client(lc) as client:
             startup = time.perf_counter() - t0
             print(f"LocalCluster with {workers} worker(s): up in {startup:.2f} s")
             for name, extra in WORKLOADS.items():
                 spec = parse_spec({**BASE, **extra, "runs": runs[name]})
                 for k in chunks:
-                    with tempfile.TemporaryDirectory() as tmp:
+                    with tempfile.TemporaryDirectory() as tmp, get_task_stream(client) as ts:
                         r = run_sweep(spec, Path(tmp) / "out", scheduler=lc.scheduler_address,
                                       chunk_size=k, quiet=True)
+                    gaps, tail = split_idle(ts.data, workers)
                     rate = r.runs_run / r.wall_s
                     per_task = (r.workers * r.wall_s - r.compute_s) / r.chunks_run
-                    rows.append((name, workers, k, rate, r.overhead_fraction, per_task))
+                    rows.append((name, workers, k, rate, r.overhead_fraction, gaps, tail))
                     print(f"  {name:8s} chunk {k:3d}: {r.runs_run:4d} runs in {r.wall_s:6.2f} s "
                           f"= {rate:7.2f} runs/s ({rate / workers:6.2f} per worker), overhead "
-                          f"{100 * r.overhead_fraction:5.1f} %, {per_task * 1e3:6.1f} ms of "
-                          f"worker time per task outside runs")
+                          f"{100 * r.overhead_fraction:5.1f} % (gaps {100 * gaps:4.1f} %, "
+                          f"tail {100 * tail:4.1f} %), {per_task * 1e3:6.1f} ms of worker "
+                          f"time per task outside runs")
     print("ratios:")
     for name in WORKLOADS:
         for k in chunks:
@@ -97,8 +123,9 @@ def main() -> None:
             print(f"  {name:8s} chunk {k:3d}: 2 workers / 1 worker = {two[3] / one[3]:.2f}x")
     print(f"load average at the end {os.getloadavg()[0]:.1f}")
     default = [r for r in rows if r[2] == DEFAULT_CHUNK_SIZE]
-    for name, workers, k, rate, overhead, per_task in default:
+    for name, workers, k, rate, overhead, gaps, tail in default:
         print(f"  default chunk {k}, {name}, {workers} worker(s): overhead {100 * overhead:.1f} % "
+              f"of which scheduler gaps {100 * gaps:.1f} %, tail {100 * tail:.1f} % "
               f"(aim < 10 %)")
 
 
