@@ -14,7 +14,8 @@ from mrig_sim.cli.main import main
 
 DATA = Path(__file__).parent / "data"
 BASE = ["simulate", "--rate-profile", "steps:0@0,1@0.3,-1@0.6", "--duration", "0.9",
-        "--output-rate", "40", "--quiet"]
+        "--output-rate", "40", "--quiet", "--set", "noise.thermomechanical=false",
+        "--set", "noise.readout=false"]
 
 
 @pytest.mark.parametrize("ref", REFERENCES, ids=[r.name for r in REFERENCES])
@@ -40,7 +41,7 @@ def test_reference_readme_is_current():
 def test_regen_references_command(tmp_path, capsys):
     out = tmp_path / "data"
     assert main(["regen-references", "--out", str(out), "--only", "threshold"]) == 0
-    assert (out / "threshold" / "threshold_0.mcap").is_file()
+    assert (out / "threshold" / "threshold.mcap").is_file()
     assert (out / "README.md").is_file() and "wrote" in capsys.readouterr().out
     assert main(["compare", str(out / "threshold"), str(DATA / "threshold")]) == 0
     capsys.readouterr()

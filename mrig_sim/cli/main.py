@@ -18,7 +18,13 @@ from mrig_sim.resonator.errors import ResonatorError
 from mrig_sim.sensor.errors import SensorError
 from mrig_sim.sweep import command as sweep_command
 
-from . import analysis_commands, commands, figures_command
+from . import (
+    allan_command,
+    analysis_commands,
+    characterize_command,
+    commands,
+    figures_command,
+)
 
 EXPECTED_ERRORS = (ParameterError, ResonatorError, DynamicsError, SensorError, OSError,
                    ValueError)
@@ -47,6 +53,12 @@ def build_parser() -> argparse.ArgumentParser:
                                    "SI unit, default and allowed range.")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.add_argument("--markdown", action="store_true", help="print a Markdown table (README)")
+    p.add_argument("--yaml", action="store_true",
+                   help="print a complete ROS 2 params file (every parameter with its default, "
+                        "unit and range as comments); config/default.yaml is this output")
+    p.add_argument("--node-key", default="mrig_gyro", metavar="KEY",
+                   help="with --yaml: the file's top key (default %(default)s; '/**' or "
+                        "'/robot1/mrig_gyro' for a namespaced node)")
     p.set_defaults(func=commands.cmd_params)
 
     p = sub.add_parser("modes", help="eigenfrequency and mode-shape summary",
@@ -95,7 +107,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --out: change a parameter at simulated time T [s] while running "
                         "(recorded as a ParameterEvent, as on the node); repeatable")
     p.set_defaults(func=commands.cmd_simulate)
-    for module in (figures_command, analysis_commands, sweep_command):
+    for module in (figures_command, analysis_commands, allan_command, characterize_command,
+                   sweep_command):
         module.register(sub, _add_parameter_options)
     return parser
 

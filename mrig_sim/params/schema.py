@@ -98,12 +98,16 @@ SPECS: tuple[ParameterSpec, ...] = (
        "amplitude dW of the 0/1 meander added to W (V = W + dW M(t))", 0.0, 200.0,
        group="tuning"),
     _f("excitation.detuning", -6.5e-4, "1",
-       "pump detuning sigma1: pump frequency Lambda = (2 + sigma1) omega; used when "
-       "excitation.detuning_mode is 'fixed'", -0.1, 0.1, group="tuning"),
+       "pump detuning sigma1: pump frequency Lambda = (2 + sigma1) omega (omega at "
+       "environment.reference_temperature); used when excitation.detuning_mode is 'fixed'", -0.1, 0.1, group="tuning"),
     ParameterSpec("excitation.detuning_mode", "str", "tongue_center", "",
                   "'tongue_center': the pump tracks twice the electrostatically softened "
                   "natural frequency (drive PLL); 'fixed': use excitation.detuning",
                   choices=("tongue_center", "fixed"), group="tuning"),
+    _f("excitation.voltage_noise_density", 0.0, "V/Hz^0.5",
+       "white noise of the DC bias W below the slow flow's band (one-sided; becomes "
+       "frequency and pump noise; 0: off; ~1e-7 for a low-noise reference)", 0.0, 1.0,
+       group="tuning"),
     # --- defects (eqs. 2.5-2.6) ------------------------------------------------------------
     _f("defects.density_amplitude", 0.0, "1",
        "relative amplitude d_rho of the 2n-th density harmonic", 0.0, 0.5, group="tuning"),
@@ -127,8 +131,57 @@ SPECS: tuple[ParameterSpec, ...] = (
     _f("noise.angle_random_walk", 0.0, "rad/s^0.5",
        "white rate noise added to the readout, as angle random walk (0: the deterministic "
        "physics only; 2.9e-6 rad/s^0.5 = 0.01 deg/h^0.5)", 0.0, 1.0, group="run"),
+    _f("noise.bias_instability", 0.0, "rad/s",
+       "datasheet bias instability B: 1/f rate noise whose Allan floor is 0.664 B (IEEE 952; "
+       "4.85e-6 rad/s = 1 deg/h)", 0.0, 1.0, group="run"),
+    _f("noise.rate_random_walk", 0.0, "rad/s^1.5",
+       "datasheet rate random walk K: Allan deviation K sqrt(tau/3) (IEEE 952; "
+       "8.08e-8 rad/s^1.5 = 1 deg/h/h^0.5)", 0.0, 1.0, group="run"),
+    ParameterSpec("noise.thermomechanical", "bool", True, "",
+                  "thermomechanical (fluctuation-dissipation) force noise on both modes, "
+                  "4 k_B T m omega / Q per mode (docs/model.md section 11)", group="run"),
+    ParameterSpec("noise.readout", "bool", True, "",
+                  "pick-off amplifier current noise and ADC quantisation noise in the "
+                  "readout (docs/model.md section 12)", group="run"),
     ParameterSpec("seed", "int", 0, "", "seed of every random source (noise)", 0, 2**31 - 1,
                   group="run"),
+    # --- environment ------------------------------------------------------------------------
+    _f("environment.temperature", 300.0, "K",
+       "temperature of the resonator (thermomechanical noise; E and Q through their "
+       "temperature coefficients)", 0.0, 2000.0),
+    _f("environment.reference_temperature", 300.0, "K",
+       "temperature at which material.youngs_modulus and resonator.quality_factor hold",
+       0.0, 2000.0, lo_ex=True),
+    _f("material.youngs_modulus_tc", -60e-6, "1/K",
+       "temperature coefficient of E: E(T) = E0 (1 + tc (T - T_ref)); -60 ppm/K for silicon "
+       "(Hopcroft, Nix, Kenny, J. MEMS 19(2), 2010)", -0.01, 0.01),
+    _f("resonator.quality_factor_tc", -1.0 / 300.0, "1/K",
+       "temperature coefficient of Q: Q(T) = Q0 (1 + tc (T - T_ref)); -1/300 K: the "
+       "thermoelastic limit Q^-1 ~ E alpha^2 T / C at 300 K (Lifshitz, Roukes, PRB 61, 2000)",
+       -0.1, 0.1, group="tuning"),
+    # --- readout chain (docs/model.md section 12) ------------------------------------------
+    _f("readout.bias_voltage", 10.0, "V",
+       "DC bias of the two pick-off electrodes (at the C and the S antinode)", 0.0, 200.0,
+       lo_ex=True, group="run"),
+    _f("readout.current_noise_density", 2e-12, "A/Hz^0.5",
+       "input-referred current noise of the pick-off transimpedance amplifier at the "
+       "resonance (default: e_n 2 pi f C_in = 7 nV/Hz^0.5 x 2 pi x 4.53 MHz x 10 pF, "
+       "OPA656-class op-amp)", 0.0, 1e-6, group="run"),
+    ParameterSpec("readout.adc_bits", "int", 16, "1",
+                  "resolution of the pick-off ADC (bipolar, +-readout.adc_full_scale)", 4, 32,
+                  group="run"),
+    _f("readout.adc_full_scale", 50e-6, "A",
+       "ADC full scale as pick-off current amplitude (a larger signal clips: data not valid)",
+       0.0, 1.0, lo_ex=True, group="run"),
+    _f("readout.adc_sample_rate", 20e6, "Hz",
+       "ADC sample rate (spreads the quantisation noise over half of it)", 1e3, 1e10,
+       group="run"),
+    _f("readout.bandwidth", 100.0, "Hz",
+       "-3 dB bandwidth of the first-order low-pass after the demodulator", 0.0, 1e5,
+       lo_ex=True, group="run"),
+    _f("readout.output_range", 100.0, "rad/s",
+       "full scale of the rate output; larger values are clipped", 0.0, 1e4, lo_ex=True,
+       group="run"),
     # --- integration ------------------------------------------------------------------------
     _f("integration.max_step", 2.5e-4, "s",
        "largest internal RK4 step of the slow flow (a smaller one is used automatically when "
@@ -139,6 +192,10 @@ SPECS: tuple[ParameterSpec, ...] = (
 NODE_SPECS: tuple[ParameterSpec, ...] = (
     _f("publish_rate", 200.0, "Hz", "rate of the imu output and of the integration steps",
        1.0, 5000.0, group="node"),
+    _f("resonator_topics_rate", 100.0, "Hz", "rate of the resonator/* topics (at most "
+       "publish_rate: each is published at the first step at or after every multiple of "
+       "1/resonator_topics_rate; the imu alone runs at publish_rate)", 1.0, 5000.0,
+       group="node"),
     ParameterSpec("frame_id", "str", "imu_link", "", "frame_id of the published Imu (REP 145)",
                   group="node"),
     ParameterSpec("rate_input.source", "str", "topic", "",
