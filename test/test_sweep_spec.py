@@ -30,6 +30,10 @@ SMALL = {
 }
 
 
+#: every noise source off (the deterministic physics only)
+QUIET = {"noise.thermomechanical": False, "noise.readout": False}
+
+
 def _with(**changes):
     tree = {k: (dict(v) if isinstance(v, dict) else v) for k, v in SMALL.items()}
     for key, value in changes.items():
@@ -191,7 +195,7 @@ def test_ideal_disk_metrics():
     from mrig_sim.resonator.reduction import reduce_structure
 
     basis = reduce_structure(Geometry(), Material(), 3)
-    params = ParameterSet()
+    params = ParameterSet(QUIET)
     m = measure(params, Protocol(duration=0.4, output_rate=200), ("split_hz",
                 "lock_in_rate_rad_s", "drift_deg_h", "scale_factor_error_ppm"), basis)
     assert m.status == "ok"
@@ -217,17 +221,48 @@ def test_defect_split_and_lock_in_grow_linearly_with_the_density_defect():
 
 
 @pytest.mark.parametrize("arw", [3e-5, 1e-4])
-def test_static_segment_arw_estimate(arw):
-    """The estimate from 500 second-differenced samples has a relative standard error of
-    about 1/sqrt(500) = 4.5 %; 15 % is 3.3 standard errors (and the seed is fixed)."""
+def test_static_segment_arw_estimate_of_the_arw_parameter(arw):
+    """Only noise.angle_random_walk on: the Allan fit over 500 samples scatters by ~15 %
+    (relative std over seeds 0-3: 0.085-0.109 for 0.103 and 0.28-0.36 for 0.344 deg/h^0.5);
+    30 % is two of those (the seed is fixed, so the check is deterministic)."""
     from mrig_sim.dynamics.model import GyroModel
     from mrig_sim.params import ParameterSet
 
-    params = ParameterSet({"noise.angle_random_walk": arw, "seed": 5,
+    params = ParameterSet({**QUIET, "noise.angle_random_walk": arw, "seed": 5,
                            "defects.density_amplitude": 1e-9})
     est = static_arw(params, GyroModel.from_parameters(params),
                      Protocol(static_duration=2.0, output_rate=500.0), Measurement({}))
-    assert est == pytest.approx(arw * DEG_RT_H_PER_RAD_RT_S, rel=0.15)
+    assert est == pytest.approx(arw * DEG_RT_H_PER_RAD_RT_S, rel=0.30)
+
+
+def test_static_segment_arw_with_every_noise_source_matches_the_prediction():
+    """Default noise (thermomechanical + readout chain) plus 3e-5 rad/s^0.5: the estimate
+    agrees with the ARW predicted from the parameters (mrig_sim.analysis.allan.predicted_adev,
+    white rate terms in quadrature; the readout's white angle noise is not ARW) within the
+    same 30 %; the second difference of the rate would have read 3.5x more (the angle noise)."""
+    import numpy as np
+
+    from mrig_sim.analysis.allan import predicted_adev
+    from mrig_sim.dynamics.model import GyroModel
+    from mrig_sim.params import ParameterSet
+
+    params = ParameterSet({"noise.angle_random_walk": 3e-5, "seed": 5,
+                           "defects.density_amplitude": 1e-9})
+    est = static_arw(params, GyroModel.from_parameters(params),
+                     Protocol(static_duration=2.0, output_rate=500.0), Measurement({}))
+    _, predicted = predicted_adev(params, np.array([1.0]))
+    assert est == pytest.approx(predicted * DEG_RT_H_PER_RAD_RT_S, rel=0.30)
+
+
+def test_static_segment_without_noise_has_zero_arw():
+    from mrig_sim.dynamics.model import GyroModel
+    from mrig_sim.params import ParameterSet
+
+    params = ParameterSet({**QUIET, "defects.density_amplitude": 1e-9})
+    m = Measurement({})
+    est = static_arw(params, GyroModel.from_parameters(params),
+                     Protocol(static_duration=0.5, output_rate=200.0), m)
+    assert m.status == "ok" and est == pytest.approx(0.0, abs=1e-6)
 
 
 def test_summary_yield_and_quantiles():

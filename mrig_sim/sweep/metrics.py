@@ -16,16 +16,14 @@
   averages the angle-dependent drift F(theta) over the angles it sweeps only, so both depend
   on ``initial.pattern_angle`` relative to the defect axes (which a SPEC can vary).
 * ``arw_deg_rt_h`` -- simulated: a static segment (rate 0, ``protocol.static_duration``)
-  through :class:`mrig_sim.sensor.core.GyroCore` with its seeded noise, rate output sampled
-  every ``dt = 1/output_rate``; over the segment's second half (the first half lets the
-  pattern settle) ``N = std(diff(w, 2)) * sqrt(dt / 6)`` [rad/s^0.5], reported in deg/h^0.5.
-  White rate noise of density N gives independent rate samples of variance N^2/dt, so their
-  second differences ``w[k+1] - 2 w[k] + w[k-1]`` have variance 6 N^2/dt; differencing twice
-  removes a constant or linearly drifting rate (the pattern still settling towards a defect
-  axis), which leaves only its curvature.  Relative standard error about 1/sqrt(M) for M
-  samples (MA(2) differences): 10 % with the defaults (1 s at 200 Hz: 100 samples in the
-  second half).  It measures any white noise in the output, not only
-  ``noise.angle_random_walk``.
+  through :class:`mrig_sim.sensor.core.GyroCore` with all its seeded noise sources, rate
+  output sampled every ``1/output_rate``; over the segment's second half (the first half lets
+  the pattern settle) the project's Allan-deviation fit (:func:`mrig_sim.analysis.allan.
+  allan_deviation` + :func:`~mrig_sim.analysis.allan.fit_terms`, IEEE 952 terms) gives the
+  angle random walk N [rad/s^0.5], reported in deg/h^0.5.  The fit keeps the readout chain's
+  white angle noise in its own term, so N is the white *rate* noise (thermomechanical plus
+  ``noise.angle_random_walk``).  A short segment gives few Allan taus: about 15 % scatter
+  between seeds at 500 samples (docs/model.md section 16).
 """
 
 from __future__ import annotations
@@ -36,6 +34,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from mrig_sim.analysis.allan import allan_deviation, fit_terms
 from mrig_sim.dynamics.model import GyroModel
 from mrig_sim.resonator.reduction import ReducedBasis
 from mrig_sim.sensor.core import GyroCore
@@ -123,7 +122,14 @@ def static_arw(params: Mapping[str, object], model: GyroModel, protocol: Protoco
             m.worsen(status, f"static segment: {status} at t = {(k + 1) * dt:.6g} s")
             return math.nan
     tail = rates[n // 2:]
-    return float(np.std(np.diff(tail, 2)) * math.sqrt(dt / 6.0)) * DEG_RT_H_PER_RAD_RT_S
+    if np.ptp(tail) == 0.0:
+        return 0.0                       # no noise source at all: nothing to fit
+    try:
+        arw = fit_terms(*allan_deviation(tail, protocol.output_rate))[0]
+    except ValueError as exc:
+        m.worsen("error", f"static segment: Allan fit failed ({exc})")
+        return math.nan
+    return float(arw) * DEG_RT_H_PER_RAD_RT_S
 
 
 def measure(params: Mapping[str, object], protocol: Protocol, metrics: tuple[str, ...],
