@@ -13,7 +13,7 @@ vary:
   defects.stiffness_amplitude: {dist: lognormal, mean: -21.93, sigma: 1.0}
   defects.stiffness_angle: {dist: uniform, low: 0.0, high: 6.283185307}
   resonator.quality_factor: {dist: normal, mean: 68230, std: 3000}
-protocol: {rate_profile: "constant:1", duration: 2.0, static_duration: 1.0, output_rate: 200,
+protocol: {rate_profile: "constant:1", duration: 2.0, static_duration: 2.0, output_rate: 200,
            balance: false, control_mode: open_loop}
 metrics: [split_hz, lock_in_rate_rad_s, drift_deg_h, scale_factor_error_ppm, arw_deg_rt_h,
           status]

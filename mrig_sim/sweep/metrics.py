@@ -18,12 +18,12 @@
 * ``arw_deg_rt_h`` -- simulated: a static segment (rate 0, ``protocol.static_duration``)
   through :class:`mrig_sim.sensor.core.GyroCore` with all its seeded noise sources, rate
   output sampled every ``1/output_rate``; over the segment's second half (the first half lets
-  the pattern settle) the project's Allan-deviation fit (:func:`mrig_sim.analysis.allan.
-  allan_deviation` + :func:`~mrig_sim.analysis.allan.fit_terms`, IEEE 952 terms) gives the
-  angle random walk N [rad/s^0.5], reported in deg/h^0.5.  The fit keeps the readout chain's
-  white angle noise in its own term, so N is the white *rate* noise (thermomechanical plus
-  ``noise.angle_random_walk``).  A short segment gives few Allan taus: about 15 % scatter
-  between seeds at 500 samples (docs/model.md section 16).
+  the pattern settle) the overlapping Allan deviation of the project
+  (:func:`mrig_sim.analysis.allan.allan_deviation`) fitted with its two white terms
+  (:func:`short_record_arw`) gives the angle random walk N [rad/s^0.5], in deg/h^0.5.  The
+  fit keeps the readout chain's white angle noise in its own term, so N is the white *rate*
+  noise (thermomechanical plus ``noise.angle_random_walk``).  A short record scatters: ~30 %
+  between seeds at the default noise from 2 s at 200 Hz (docs/model.md section 16).
 """
 
 from __future__ import annotations
@@ -34,7 +34,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from mrig_sim.analysis.allan import allan_deviation, fit_terms
+from scipy.optimize import nnls
+
+from mrig_sim.analysis.allan import allan_deviation
 from mrig_sim.dynamics.model import GyroModel
 from mrig_sim.resonator.reduction import ReducedBasis
 from mrig_sim.sensor.core import GyroCore
@@ -125,11 +127,23 @@ def static_arw(params: Mapping[str, object], model: GyroModel, protocol: Protoco
     if np.ptp(tail) == 0.0:
         return 0.0                       # no noise source at all: nothing to fit
     try:
-        arw = fit_terms(*allan_deviation(tail, protocol.output_rate))[0]
+        tau, adev = allan_deviation(tail, protocol.output_rate)
     except ValueError as exc:
-        m.worsen("error", f"static segment: Allan fit failed ({exc})")
+        m.worsen("error", f"static segment: {exc}")
         return math.nan
-    return float(arw) * DEG_RT_H_PER_RAD_RT_S
+    return short_record_arw(tau, adev) * DEG_RT_H_PER_RAD_RT_S
+
+
+def short_record_arw(tau: np.ndarray, adev: np.ndarray) -> float:
+    """N [rad/s^0.5] of ``sigma^2 = 3 Q^2/tau^2 + N^2/tau`` fitted to an Allan deviation.
+
+    The two white terms of :func:`mrig_sim.analysis.allan.fit_terms` only (non-negative least
+    squares on the relative deviations): a record of a few seconds cannot resolve the bias
+    instability and rate random walk terms, and with them free the four-term fit put the
+    white rate noise into them (N = 0 for 4 of 6 seeds at 1 s, 200 Hz)."""
+    basis = np.column_stack([3.0 / tau ** 2, 1.0 / tau])
+    coef, _ = nnls(basis / adev[:, None] ** 2, np.ones_like(tau))
+    return float(math.sqrt(coef[1]))
 
 
 def measure(params: Mapping[str, object], protocol: Protocol, metrics: tuple[str, ...],
