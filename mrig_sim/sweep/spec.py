@@ -11,7 +11,7 @@ Schema (see the README section "Monte Carlo tolerance and yield studies")::
       resonator.quality_factor: {dist: normal, mean: 68230, std: 3000}
       excitation.detuning_mode: {dist: choice, values: [tongue_center, fixed]}
     protocol: {rate_profile: "constant:1", duration: 2.0, balance: false,
-               control_mode: open_loop, static_duration: 1.0, output_rate: 200}
+               control_mode: open_loop, static_duration: 2.0, output_rate: 200}
     metrics: [split_hz, lock_in_rate_rad_s, drift_deg_h, scale_factor_error_ppm,
               arw_deg_rt_h, status]
     limits: {lock_in_rate_rad_s: [0.0, 0.01]}     # inclusive [low, high]; null = open side
@@ -68,7 +68,7 @@ class Protocol:
     balance: bool = False
     trim_error_v: float = 0.0
     control_mode: str = "open_loop"
-    static_duration: float = 1.0
+    static_duration: float = 2.0
     output_rate: float = 200.0
 
 
