@@ -11,14 +11,20 @@ coefficients inlined.
 Parameter changes: build a new :class:`~mrig_sim.dynamics.slow_flow.SlowFlow` (about a
 millisecond) and call :meth:`SlowFlowStepper.set_flow` between two steps.
 
-Status: ``ok``; ``contact`` once the rim reaches the electrodes (max |C| or |S| over the fast
-phase >= 1): the state is frozen at the first sub-step that reached the gap and further steps
+Status: ``ok``; ``contact`` once the rim reaches the electrodes (the major semi-axis r of the
+orbit, the rim maximum over the rim and the fast phase, >= 1; orientation-invariant): the state is frozen at the first sub-step that reached the gap and further steps
 do nothing until :meth:`reset`.
 
 Noise (:meth:`SlowFlowStepper.set_diffusion`, physics in :mod:`mrig_sim.dynamics.noise`): with
 a diffusion matrix B the stepper integrates the additive SDE ``dx = f dt + B dW`` by adding
 ``B sqrt(h) z`` after each RK4 sub-step (z standard normal from the given generator, drawn
 once per call for all its sub-steps).  Without it the stepper is the deterministic ODE above.
+
+Compute budget (:mod:`mrig_sim.dynamics.budget`): ``step(..., max_substeps=N)`` integrates at
+most N sub-steps of the planned length; if the step needs more, only the first ``N h`` seconds
+of it are integrated, the rest is skipped (the state stands still over it, like a clamped clock
+jump), :attr:`time` still advances by the whole ``dt``, the step returns ``overrun`` (the
+status stays ``ok``) and :attr:`overruns` / :attr:`skipped_time` count it.
 """
 
 from __future__ import annotations
@@ -28,7 +34,7 @@ import math
 import numpy as np
 
 from .errors import NonFiniteInputError
-from .orbital import contact_amplitudes
+from .orbital import rim_amplitude
 from .slow_flow import MONOMIALS, SlowFlow
 
 #: sub-step bound as a fraction of 1/rho (RK4 local error ~ (h rho)^5 / 120)
@@ -44,6 +50,9 @@ def compile_rhs(flow: SlowFlow):
     zeros of the averaged equations up to quadrature round-off and are dropped.  The tests
     check the compiled field against :meth:`SlowFlow.rhs`.
     """
+    kernel = flow.kernel()
+    if kernel is not None:          # exact electrostatics: the numba-compiled field
+        return kernel
     lin, cor, cub = flow.linear, flow.coriolis, flow.cubic
     tol_l = ZERO_TOLERANCE * max(float(np.max(np.abs(lin))), 1e-300)
     tol_c = ZERO_TOLERANCE * max(float(np.max(np.abs(cor))), 1e-300)
@@ -84,6 +93,8 @@ class SlowFlowStepper:
         self.time = 0.0
         self.status = "ok"
         self.substeps = 0
+        self.overruns = 0           # steps cut short by max_substeps
+        self.skipped_time = 0.0     # seconds of those steps that were not integrated
         self._x = self._checked_state(state)
         self._diffusion: np.ndarray | None = None      # SDE noise (set_diffusion)
         self._noise_rng: np.random.Generator | None = None
@@ -173,10 +184,13 @@ class SlowFlowStepper:
         rho = self._rho
         return min(self.max_step, STABILITY_FRACTION / rho) if rho > 0 else self.max_step
 
-    def step(self, dt: float, rate: float, rate_end: float | None = None) -> str:
+    def step(self, dt: float, rate: float, rate_end: float | None = None,
+             max_substeps: int | None = None) -> str:
         """Advance by ``dt`` [s] with base rate ``rate`` [rad/s] (linearly to ``rate_end``).
 
-        Returns the status after the step (``ok`` or ``contact``).  Raises
+        ``max_substeps``: the compute budget of this step (see the module docstring; None:
+        unlimited).  Returns the status after the step (``ok``, ``contact``, or ``overrun``
+        when the budget cut the step short).  Raises
         :class:`NonFiniteInputError` for a non-finite ``dt`` or rate, ``ValueError`` for
         ``dt < 0``; nothing changes then.
         """
@@ -190,8 +204,12 @@ class SlowFlowStepper:
             self.time += dt
             return self.status
         h_max = self.substep_for(max(abs(rate), abs(r_end)))
-        count = max(1, math.ceil(dt / h_max - 1e-9))
+        count = max(1, math.ceil(dt / h_max - 1e-9)) if h_max > 0.0 else math.inf
         h = dt / count
+        skipped = 0.0
+        if max_substeps is not None and count > max_substeps:     # the compute budget
+            count, h = int(max_substeps), h_max
+            skipped = dt - count * h
         slope = (r_end - rate) / dt
         f = self._rhs
         noise = self._noise_increments(count, h)
@@ -224,9 +242,17 @@ class SlowFlowStepper:
                 hd = 0.5 * dw
                 y0, y1 = y0 + hd * (a0 + b0), y1 + hd * (a1 + b1)
                 y2, y3 = y2 + hd * (a2 + b2), y3 + hd * (a3 + b3)
-            if not (y0 * y0 + y1 * y1 < 1.0 and y2 * y2 + y3 * y3 < 1.0):   # also NaN
+            # rim maximum r = |A| + |B| (major semi-axis) >= 1: contact (also NaN)
+            if not (math.hypot(y0 + y3, y2 - y1) + math.hypot(y0 - y3, y2 + y1) < 2.0):
+                at_gap = True
                 if all(math.isfinite(v) for v in (y0, y1, y2, y3)):
                     x0, x1, x2, x3 = y0, y1, y2, y3     # the first state at the gap
+                else:       # not finite: refine this sub-step (see _refined_substep)
+                    (x0, x1, x2, x3), at_gap = self._refined_substep((x0, x1, x2, x3), h,
+                                                                     r0, slope)
+                    self._rho_key = None
+                if not at_gap:
+                    continue
                 self._x = (x0, x1, x2, x3)
                 self.time += (i + 1) * h
                 self.status = "contact"
@@ -236,7 +262,46 @@ class SlowFlowStepper:
         self._x = (x0, x1, x2, x3)
         self.time += dt
         self.substeps += count
+        if skipped > 0.0:
+            self.overruns += 1
+            self.skipped_time += skipped
+            return "overrun"
         return self.status
+
+    def _refined_substep(self, x: tuple[float, float, float, float], h: float, r0: float,
+                         slope: float) -> tuple[tuple[float, float, float, float], bool]:
+        """Redo one sub-step of length ``h`` from ``x`` in 2, 4, 8, ... RK4 pieces after it
+        gave a non-finite state (RK4 outside its stability region, or a stage beyond the
+        gap where the exact electrostatic force is undefined).  Returns (state, at_gap):
+        the end state with at_gap False, or the first (finite) piece end at the gap (or
+        the last finite one, when 2^20 pieces still fail) with at_gap True."""
+        f = self._rhs
+        for level in range(1, 21):
+            pieces = 2 ** level
+            hp = h / pieces
+            y = x
+            ok = True
+            for k in range(pieces):
+                ra = r0 + slope * k * hp
+                rm, rb = ra + slope * 0.5 * hp, ra + slope * hp
+                x0, x1, x2, x3 = y
+                k0 = f(x0, x1, x2, x3, ra)
+                hh = 0.5 * hp
+                k1 = f(x0 + hh * k0[0], x1 + hh * k0[1], x2 + hh * k0[2], x3 + hh * k0[3], rm)
+                k2 = f(x0 + hh * k1[0], x1 + hh * k1[1], x2 + hh * k1[2], x3 + hh * k1[3], rm)
+                k3 = f(x0 + hp * k2[0], x1 + hp * k2[1], x2 + hp * k2[2], x3 + hp * k2[3],
+                       rb)
+                z = tuple(y[j] + hp / 6.0 * (k0[j] + 2.0 * (k1[j] + k2[j]) + k3[j])
+                          for j in range(4))
+                if not all(math.isfinite(v) for v in z):
+                    ok = False
+                    break
+                y = z
+                if rim_amplitude(np.array(y)) >= 1.0:
+                    return y, True
+            if ok:
+                return y, False
+        return y, True
 
     def precession_rate(self, rate: float) -> float:
         """Instantaneous modal pattern-angle rate d theta/dt [rad/s] at the current state.
@@ -254,5 +319,5 @@ class SlowFlowStepper:
                       + (complex(da - dn, db + dm) / big_b).imag)
 
     def contact_amplitude(self) -> float:
-        """max(|C|, |S|) over the fast phase at the current state (gap fraction)."""
-        return max(contact_amplitudes(np.array(self._x)))
+        """Rim maximum over the rim and the fast phase (major semi-axis r) [gap fraction]."""
+        return rim_amplitude(np.array(self._x))

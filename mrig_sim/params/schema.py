@@ -91,6 +91,11 @@ SPECS: tuple[ParameterSpec, ...] = (
     _f("electrodes.coverage", 1.0, "1",
        "fraction of the rim circumference covered by electrodes (scales the electrostatic "
        "terms; 1 = full rim, as in the paper)", 0.0, 1.0, lo_ex=True, group="tuning"),
+    ParameterSpec("electrostatics.model", "str", "exact", "",
+                  "'exact': the co-energy integrated exactly over the rim and the exact 0/1 "
+                  "meander harmonics; 'quartic': the paper's 4th-order co-energy and "
+                  "first-harmonic meander (for comparing with the paper's figures)",
+                  choices=("exact", "quartic"), group="tuning"),
     # --- excitation -----------------------------------------------------------------------
     _f("excitation.dc_voltage", 10.0, "V", "DC voltage W on every electrode group", 0.0, 200.0,
        group="tuning"),
@@ -119,6 +124,18 @@ SPECS: tuple[ParameterSpec, ...] = (
        group="tuning"),
     _f("defects.stiffness_angle", 0.0, "rad",
        "phase phi_E of the stiffness harmonic cos(2 n phi + phi_E)", -TWO_PI, TWO_PI,
+       group="tuning"),
+    _f("defects.damping_mismatch", 0.0, "1",
+       "damping mismatch delta: the two principal damping axes have 1/Q (1 +- delta/2)",
+       0.0, 1.0, group="tuning"),
+    _f("defects.damping_angle", 0.0, "rad",
+       "physical angle on the disk of the more strongly damped axis (1/Q (1 + delta/2))",
+       -TWO_PI, TWO_PI, group="tuning"),
+    _f("defects.gap_amplitude", 0.0, "1",
+       "relative amplitude g of the 2n-th gap harmonic d(phi) = d (1 + g cos(2 n phi + phi_g))",
+       0.0, 0.5, group="tuning"),
+    _f("defects.gap_angle", 0.0, "rad",
+       "phase phi_g of the gap harmonic cos(2 n phi + phi_g)", -TWO_PI, TWO_PI,
        group="tuning"),
     # --- initial standing wave ---------------------------------------------------------------
     _f("initial.amplitude", 0.05, "1",

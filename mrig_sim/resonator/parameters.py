@@ -68,16 +68,23 @@ class Excitation:
 
 @dataclass(frozen=True)
 class Defects:
-    """2n-th circumferential harmonics of density and Young's modulus (eqs. 2.5-2.6).
+    """Defects of the disk and its electrodes (docs/model.md sections 3.1-3.4).
 
     rho = rho0 [1 + density_amplitude cos(2 n phi + density_angle)],
-    E = E0 [1 + stiffness_amplitude cos(2 n phi + stiffness_angle)]; angles in rad.
+    E = E0 [1 + stiffness_amplitude cos(2 n phi + stiffness_angle)] (eqs. 2.5-2.6),
+    d(phi) = d [1 + gap_amplitude cos(2 n phi + gap_angle)] (gap between rim and electrodes),
+    principal damping axes 1/Q (1 +- damping_mismatch/2), the more strongly damped one at the
+    physical angle ``damping_angle`` on the disk; angles in rad.
     """
 
     density_amplitude: float = 0.0
     density_angle: float = 0.0
     stiffness_amplitude: float = 0.0
     stiffness_angle: float = 0.0
+    damping_mismatch: float = 0.0
+    damping_angle: float = 0.0
+    gap_amplitude: float = 0.0
+    gap_angle: float = 0.0
 
     def __post_init__(self) -> None:
         _validate(self, "defects")
@@ -96,8 +103,8 @@ class ResonatorConfig:
     """Everything the resonator stage needs, grouped by cost of a change.
 
     ``geometry``, ``material`` and ``mode_number`` define the eigenproblem (expensive);
-    ``quality_factor``, ``electrode_coverage``, ``excitation`` and ``defects`` only change the
-    modal coefficients (cheap).
+    ``quality_factor``, ``electrode_coverage``, ``excitation``, ``defects`` and
+    ``electrostatics_model`` only change the modal coefficients (cheap).
     """
 
     geometry: Geometry = Geometry()
@@ -107,11 +114,13 @@ class ResonatorConfig:
     electrode_coverage: float = 1.0
     excitation: Excitation = Excitation()
     defects: Defects = Defects()
+    electrostatics_model: str = "exact"
 
     def __post_init__(self) -> None:
         for attr, name in (("mode_number", "resonator.mode_number"),
                            ("quality_factor", "resonator.quality_factor"),
-                           ("electrode_coverage", "electrodes.coverage")):
+                           ("electrode_coverage", "electrodes.coverage"),
+                           ("electrostatics_model", "electrostatics.model")):
             object.__setattr__(self, attr, validate_value(SPECS_BY_NAME[name],
                                                           getattr(self, attr)))
 
@@ -141,7 +150,8 @@ class ResonatorConfig:
                    mode_number=p["resonator.mode_number"],
                    quality_factor=p["resonator.quality_factor"] * q_scale,
                    electrode_coverage=p["electrodes.coverage"],
-                   excitation=excitation, defects=group("defects", Defects))
+                   excitation=excitation, defects=group("defects", Defects),
+                   electrostatics_model=p["electrostatics.model"])
 
     def structure_key(self) -> tuple:
         """What the eigenproblem depends on (a change of it re-solves the modes)."""

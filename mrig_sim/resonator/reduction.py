@@ -28,11 +28,21 @@ defects, voltages and Q without any quadrature (cheap enough to run between two 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from .eigen import ModeShape, solve_modes
+from .electrostatics import (  # noqa: F401 - re-exported (public names of this module before)
+    GAP_PHI_POINTS_PER_N,
+    damping_matrix,
+    electrostatic_forms,
+    exact_hessian_at_rest,
+    exact_meander_harmonics,
+    isotropic_cubic,
+    meander_voltage_harmonics,
+    voltage_harmonics,
+)
 from .parameters import Defects, Excitation, Geometry, Material, ResonatorConfig
 
 EPSILON_0 = 8.8541878128e-12  # vacuum permittivity [F/m]
@@ -209,27 +219,19 @@ def reduce_structure(geometry: Geometry, material: Material, mode_number: int,
     )
 
 
-def meander_voltage_harmonics(dc_voltage: float, ac_voltage: float) -> tuple[float, float, float]:
-    """(P0, P1, P2) of V^2 = P0 + P1 sin(Lambda t) + P2 cos(2 Lambda t)  [V^2] (eq. 2.8).
-
-    V = W + dW M(t) with the meander's first harmonic M = 1/2 + (2/pi) sin(Lambda t).
-    """
-    w, dw = dc_voltage, ac_voltage
-    p0 = w * w + w * dw + dw * dw / 4.0 + 2.0 * dw * dw / math.pi ** 2
-    p1 = 4.0 * w * dw / math.pi + 2.0 * dw * dw / math.pi
-    p2 = -2.0 * dw * dw / math.pi ** 2
-    return p0, p1, p2
-
-
 @dataclass(frozen=True)
 class ModalCoefficients:
     """Every coefficient of the dimensionless modal equations for one configuration.
 
     Equations (tau = omega t, q = (C, S), J = [[0, 1], [-1, 0]])::
 
-        mass q'' + damping q' + (Omega/omega) 2 eta J q' + stiffness q
-            - electrostatic V^2(tau) [q + 1.5 |q|^2 q] + grad P4(q) = 0
+        mass q'' + D q' + (Omega/omega) 2 eta J q' + stiffness q
+            - electrostatic V^2(tau) [E2 q + grad P_e(q)] + grad P4(q) = 0
         V^2(tau) = P0 + P1 sin((2 + detuning) tau) + P2 cos(2 (2 + detuning) tau)
+
+    with ``D`` = :attr:`damping_matrix` (``damping`` I without mismatch) and ``E2``,
+    ``P_e`` the electrostatic forms of :func:`electrostatic_forms` (``q + 1.5 |q|^2 q`` for
+    a uniform gap).
 
     Attributes:
         omega: ideal natural angular frequency [rad/s] (time unit of tau).
@@ -241,6 +243,13 @@ class ModalCoefficients:
         voltage_squared: (P0, P1, P2) [V^2].
         quartic: (C^4, C^3 S, C^2 S^2, C S^3, S^4) coefficients of P4.
         detuning: sigma1 actually used (resolved from ``tongue_center``).
+        damping_mismatch, damping_angle: delta and the physical angle of the more strongly
+            damped axis (see :func:`damping_matrix`).
+        gap_amplitude, gap_angle: g and phi_g of the gap harmonic.
+        electrostatics_model: ``exact`` (co-energy integrated exactly over the rim, first
+            order in g; exact meander) or ``quartic`` (the paper's truncation).
+        meander_harmonics: (P3, P5, P7) [V^2] of sin(3 Lambda t), sin(5 Lambda t), ...
+            (exact meander only; empty for the paper's first-harmonic expansion).
     """
 
     omega: float
@@ -254,28 +263,67 @@ class ModalCoefficients:
     voltage_squared: tuple[float, float, float]
     quartic: np.ndarray
     detuning: float
+    damping_mismatch: float = 0.0
+    damping_angle: float = 0.0
+    gap_amplitude: float = 0.0
+    gap_angle: float = 0.0
+    electrostatics_model: str = "quartic"
+    meander_harmonics: tuple[float, ...] = ()
+
+    def with_voltages(self, dc_voltage: float, ac_voltage: float) -> ModalCoefficients:
+        """The same coefficients for other voltages (meander of this electrostatics model;
+        the detuning is kept)."""
+        volt2, higher = voltage_harmonics(self.electrostatics_model, dc_voltage, ac_voltage)
+        return replace(self, voltage_squared=volt2, meander_harmonics=higher)
 
     @property
     def mass_inverse(self) -> np.ndarray:
         return np.linalg.inv(self.mass)
 
     @property
+    def damping_matrix(self) -> np.ndarray:
+        """D (2x2): damping with the mismatch, (1/Q)[I + (delta/2) R(2 n phi_d)]."""
+        return damping_matrix(1.0 / self.damping, self.damping_mismatch, self.damping_angle,
+                              self.mode_number)
+
+    @property
+    def electrostatic_forms(self) -> tuple[np.ndarray, np.ndarray]:
+        """(E2, P_e coefficients) of the electrostatic co-energy with the gap harmonic.
+
+        ``exact``: E2 is the Hessian at rest of the exact co-energy (first order in g) and
+        P_e the fourth-order part (used for the reported A8e only: the exact force replaces
+        it in the equations)."""
+        e2, pe = electrostatic_forms(self.mode_number, self.gap_amplitude, self.gap_angle)
+        if self.electrostatics_model == "exact":
+            e2 = exact_hessian_at_rest(self.gap_amplitude, self.gap_angle)
+        return e2, pe
+
+    @property
     def static_softening(self) -> float:
-        """e P0: reduction of the dimensionless linear stiffness by the mean voltage."""
-        return self.electrostatic * self.voltage_squared[0]
+        """e P0 tr(E2)/2: mean reduction of the dimensionless linear stiffness by the mean
+        voltage (e P0 for a uniform gap)."""
+        e2 = self.electrostatic_forms[0]
+        return self.electrostatic * self.voltage_squared[0] * 0.5 * float(np.trace(e2))
+
+    @property
+    def static_stiffness_matrix(self) -> np.ndarray:
+        """K - e P0 E2: linear stiffness with the static electrostatic part (2x2)."""
+        e2 = self.electrostatic_forms[0]
+        return self.stiffness - self.electrostatic * self.voltage_squared[0] * e2
 
     @property
     def cubic_geometric(self) -> float:
         """A8g: cubic force coefficient of the isotropic part of P4 (= 4 x C^4 coefficient
         for the ideal disk).  The isotropic part is the average of P4 over rotations of
         (C, S): C^4 and S^4 average to (3/8)(C^2+S^2)^2, C^2 S^2 to (1/8)(C^2+S^2)^2."""
-        q = self.quartic
-        return float(1.5 * (q[0] + q[4]) + 0.5 * q[2])
+        return isotropic_cubic(self.quartic)
 
     @property
     def cubic_electrostatic(self) -> float:
-        """A8e = -(3/2) e P0 (softening)."""
-        return -1.5 * self.static_softening
+        """A8e = -(3/2) e P0 (softening) for a uniform gap; the isotropic part of
+        -e P0 grad P_e with a gap harmonic."""
+        return -self.electrostatic * self.voltage_squared[0] * isotropic_cubic(
+            self.electrostatic_forms[1])
 
     @property
     def cubic_total(self) -> float:
@@ -284,7 +332,7 @@ class ModalCoefficients:
 
     def linear_frequencies(self, include_electrostatic: bool = False) -> tuple[float, float]:
         """The two linear mode frequencies on a fixed base, ascending [rad/s]."""
-        k = self.stiffness - (self.static_softening * np.eye(2) if include_electrostatic else 0.0)
+        k = self.static_stiffness_matrix if include_electrostatic else self.stiffness
         lam = np.sort(np.linalg.eigvals(np.linalg.solve(self.mass, k)).real)
         if lam[0] <= 0.0:
             raise ValueError("the electrostatic softening exceeds the mechanical stiffness "
@@ -317,6 +365,7 @@ class ModalCoefficients:
             "stiffness_defect_cs": float(self.stiffness[0, 1]),
             "stiffness_defect_ss": float(self.stiffness[1, 1] - 1.0),
             "damping": self.damping,
+            "damping_mismatch": self.damping_mismatch,
             "eta": self.eta,
             "gyroscopic_per_rad_s": 2.0 * self.eta / self.omega,
             "electrostatic_per_volt2": e,
@@ -334,9 +383,13 @@ class ModalCoefficients:
         }
 
 
-def tongue_center_detuning(mass: np.ndarray, stiffness: np.ndarray, softening: float) -> float:
-    """sigma1 that puts the pump at twice the mean electrostatically softened frequency."""
-    lam = np.linalg.eigvals(np.linalg.solve(mass, stiffness - softening * np.eye(2))).real
+def tongue_center_detuning(mass: np.ndarray, stiffness: np.ndarray,
+                           softening: float | np.ndarray) -> float:
+    """sigma1 that puts the pump at twice the mean electrostatically softened frequency.
+
+    ``softening`` is e P0 (uniform gap) or the matrix e P0 E2."""
+    soft = softening * np.eye(2) if np.ndim(softening) == 0 else np.asarray(softening)
+    lam = np.linalg.eigvals(np.linalg.solve(mass, stiffness - soft)).real
     mean = float(np.mean(lam))
     if mean <= 0.0:
         raise ValueError("the electrostatic softening exceeds the mechanical stiffness "
@@ -345,25 +398,38 @@ def tongue_center_detuning(mass: np.ndarray, stiffness: np.ndarray, softening: f
 
 
 def modal_coefficients(basis: ReducedBasis, quality_factor: float, excitation: Excitation,
-                       defects: Defects, electrode_coverage: float = 1.0) -> ModalCoefficients:
+                       defects: Defects, electrode_coverage: float = 1.0,
+                       electrostatics_model: str = "exact") -> ModalCoefficients:
     """Combine a :class:`ReducedBasis` with Q, voltages and defects (no quadrature: cheap)."""
+    if electrostatics_model not in ("exact", "quartic"):
+        raise ValueError(f"electrostatics.model must be 'exact' or 'quartic', got "
+                         f"{electrostatics_model!r}")
     dr, pr = defects.density_amplitude, defects.density_angle
     de, pe = defects.stiffness_amplitude, defects.stiffness_angle
     mass = basis.mass.value(dr, pr)
     stiffness = basis.stiffness.value(de, pe)
     quartic = basis.quartic.value(de, pe)
     gyro = basis.gyroscopic.value(dr, pr)
-    volt2 = meander_voltage_harmonics(excitation.dc_voltage, excitation.ac_voltage)
+    higher: tuple[float, ...] = ()
+    if electrostatics_model == "exact":
+        volt2, higher = exact_meander_harmonics(excitation.dc_voltage, excitation.ac_voltage)
+        e2 = exact_hessian_at_rest(defects.gap_amplitude, defects.gap_angle)
+    else:
+        volt2 = meander_voltage_harmonics(excitation.dc_voltage, excitation.ac_voltage)
+        e2 = electrostatic_forms(basis.mode_number, defects.gap_amplitude, defects.gap_angle)[0]
     e = basis.electrostatic_per_volt2 * electrode_coverage
     if excitation.detuning_mode == "tongue_center":
-        detuning = tongue_center_detuning(mass, stiffness, e * volt2[0])
+        detuning = tongue_center_detuning(mass, stiffness, e * volt2[0] * e2)
     else:
         detuning = excitation.detuning
     return ModalCoefficients(
         omega=basis.omega, mode_number=basis.mode_number, modal_mass=basis.modal_mass,
         mass=mass, stiffness=stiffness, damping=1.0 / quality_factor,
         eta=float(0.5 * gyro[0, 1]), electrostatic=e, voltage_squared=volt2, quartic=quartic,
-        detuning=detuning)
+        detuning=detuning, damping_mismatch=defects.damping_mismatch,
+        damping_angle=defects.damping_angle, gap_amplitude=defects.gap_amplitude,
+        gap_angle=defects.gap_angle, electrostatics_model=electrostatics_model,
+        meander_harmonics=higher)
 
 
 def coefficients_for(config: ResonatorConfig,
@@ -373,4 +439,5 @@ def coefficients_for(config: ResonatorConfig,
             config.geometry, config.material, config.mode_number):
         basis = reduce_structure(config.geometry, config.material, config.mode_number)
     return basis, modal_coefficients(basis, config.quality_factor, config.excitation,
-                                     config.defects, config.electrode_coverage)
+                                     config.defects, config.electrode_coverage,
+                                     config.electrostatics_model)

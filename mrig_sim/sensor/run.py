@@ -20,9 +20,16 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from mrig_sim.dynamics.analytic import free_precession_rate, instantaneous_precession_rate
+from mrig_sim.dynamics.budget import (
+    BATCH_REFUSE_WALL_S,
+    BATCH_SLOWDOWN_WARNING,
+    NODE_SUBSTEPS_PER_SECOND,
+    predicted_step_cost,
+)
 from mrig_sim.dynamics.model import GyroModel
 from mrig_sim.dynamics.noise import fast_force_covariance, integrate_fast_with_noise
 from mrig_sim.params import ParameterSet
+from mrig_sim.dynamics.orbital import rim_amplitude, whole_turn_mean_rate
 from mrig_sim.resonator.reduction import ReducedBasis
 
 from .core import THERMAL_STREAM
@@ -31,6 +38,44 @@ from .readout import DECAYED_AMPLITUDE, readout_arrays
 
 #: fraction of the last constant-rate segment skipped before fitting the precession rate
 SETTLE_FRACTION = 0.5
+
+
+def batch_cost_warning(params: Mapping[str, object], duration: float,
+                       profile: RateProfile | None = None) -> str:
+    """The batch form of the node's compute budget: '' or a warning when the averaged run is
+    predicted to take more than BATCH_SLOWDOWN_WARNING x its simulated time (a note when it
+    is faster but the node would reject the parameters).
+
+    Raises ValueError (exit 2) when the run would take more than BATCH_REFUSE_WALL_S
+    (e.g. ``resonator.quality_factor = 1e-300``: ~1e302 s). The prediction is the node's
+    (:func:`~mrig_sim.dynamics.budget.predicted_step_cost` at the initial standing wave and
+    the profile's largest |rate|) times the measured cost of one sub-step.
+    """
+    gyro = GyroModel.from_parameters(params)
+    max_rate = 0.0
+    if profile is not None:
+        grid = np.linspace(0.0, duration, 2001)
+        max_rate = float(np.max(np.abs([profile.rate(float(t)) for t in grid])))
+    cost = predicted_step_cost(gyro.flow, gyro.initial_state(), gyro.max_step, max_rate)
+    factor = cost.wall_factor()
+    cause = ("integration.max_step" if cost.limited_by == "max_step" else
+             f"the slow flow's stiffness {cost.rho:.3g} 1/s (excitation.detuning, "
+             f"resonator.quality_factor, voltages)")
+    if not math.isfinite(factor) or factor * duration > BATCH_REFUSE_WALL_S:
+        raise ValueError(f"this run would take ~{factor * duration:.3g} s of wall time "
+                         f"({cost.substeps_per_second:.3g} RK4 sub-steps per simulated second, "
+                         f"set by {cause}): refused (limit {BATCH_REFUSE_WALL_S:g} s)")
+    if factor <= BATCH_SLOWDOWN_WARNING:
+        if cost.substeps_per_second > NODE_SUBSTEPS_PER_SECOND:
+            return (f"note: {cost.substeps_per_second:.3g} RK4 sub-steps per simulated second "
+                    f"(set by {cause}; predicted {factor:.3g} x real time): the node would "
+                    f"reject these parameters (compute budget "
+                    f"{NODE_SUBSTEPS_PER_SECOND:.0e} /s)")
+        return ""
+    return (f"warning: this run is predicted to take ~{factor * duration:.3g} s of wall time "
+            f"for {duration:g} s simulated ({factor:.3g} x; {cost.substeps_per_second:.3g} "
+            f"RK4 sub-steps per simulated second, set by {cause}); the node would reject "
+            f"these parameters (compute budget)")
 
 
 @dataclass
@@ -197,7 +242,7 @@ def _finish(res: RunResult, duration: float) -> None:
     gyro, t, status = res.model, res.time, res.status
     if status == "contact":
         res.message = (f"contact at t = {t[-1]:.6g} s: the rim reached the electrodes "
-                       f"(max |C|, |S| >= 1); lower excitation.ac_voltage / dc_voltage")
+                       f"(rim amplitude r >= 1); lower excitation.ac_voltage / dc_voltage")
     elif res.major[-1] < DECAYED_AMPLITUDE:
         res.status = "decayed"
         res.message = (f"the oscillation decayed (r = {res.major[-1]:.2e} < "
@@ -210,17 +255,21 @@ def summarize(res: RunResult, duration: float) -> dict:
     """The ``--json`` summary (see ``mrig-sim simulate --help``)."""
     coeffs = res.model.coefficients
     window = _last_constant_window(res.profile, duration, float(res.time[-1]))
-    measured = analytic = math.nan
+    prediction = res.model.precession_prediction
+    measured = analytic = paper = math.nan
     seg = None
     if window is not None:
         lo, hi, rate = window
         sel = (res.time >= lo - 1e-12) & (res.time <= hi + 1e-12)
         if np.count_nonzero(sel) >= 3:
             tt, th = res.time[sel], res.modal_angle[sel]
-            measured = float(np.polyfit(tt - tt[0], th, 1)[0])
-            analytic = float(np.mean([free_precession_rate(coeffs, rate, r, q) for r, q in
-                                      zip(res.major[sel], res.quadrature[sel], strict=True)]))
-            seg = {"t_start": lo, "t_end": hi, "true_rate_rad_s": rate}
+            measured, turns = whole_turn_mean_rate(tt, th)
+            analytic = prediction.mean_rate(rate)
+            paper = float(np.mean([free_precession_rate(coeffs, rate, r, q) for r, q in
+                                   zip(res.major[sel], res.quadrature[sel], strict=True)]))
+            if not math.isfinite(analytic):    # no pumped limit cycle: free law (4.7)
+                analytic = paper
+            seg = {"t_start": lo, "t_end": hi, "true_rate_rad_s": rate, "half_turns": turns}
     return {
         "status": res.status,
         "message": res.message,
@@ -230,6 +279,10 @@ def summarize(res: RunResult, duration: float) -> dict:
         "estimated_angle_rad": float(res.estimated_angle[-1]),
         "measured_precession_rate_rad_s": measured,
         "analytic_precession_rate_rad_s": analytic,
+        "lock_in_rate_rad_s": prediction.lock_in_rate,
+        "drift_amplitude_rad_s": prediction.drift_amplitude,
+        "paper_precession_rate_rad_s": paper,
+        "analytic_law": "adler" if math.isfinite(prediction.drift_amplitude) else "eq4.7",
         "analytic_linear_rate_rad_s": (coeffs.eta * seg["true_rate_rad_s"] if seg else math.nan),
         "rate_segment": seg,
         "energy": float(res.energy[-1]),
@@ -288,7 +341,7 @@ def _full_advancer(gyro: GyroModel, x0: np.ndarray,
             sol = solve_ivp(rhs, (tau0, tau1), holder["y"], method="DOP853", rtol=1e-10,
                             atol=1e-12)
             holder["y"], holder["tau"] = sol.y[:, -1], tau1
-            if max(abs(holder["y"][0]), abs(holder["y"][1])) >= 1.0:
+            if not rim_amplitude(self.state()) < 1.0:      # orientation-invariant, also NaN
                 return "contact"
             return "ok"
 
