@@ -220,38 +220,42 @@ def test_defect_split_and_lock_in_grow_linearly_with_the_density_defect():
         assert hi.values[k] / lo.values[k] == pytest.approx(10.0, rel=1e-2)
 
 
-@pytest.mark.parametrize("arw", [3e-5, 1e-4])
-def test_static_segment_arw_estimate_of_the_arw_parameter(arw):
-    """Only noise.angle_random_walk on: the Allan fit over 500 samples scatters by ~15 %
-    (relative std over seeds 0-3: 0.085-0.109 for 0.103 and 0.28-0.36 for 0.344 deg/h^0.5);
-    30 % is two of those (the seed is fixed, so the check is deterministic)."""
+def _mean_arw(values: dict, seeds=range(4)) -> float:
     from mrig_sim.dynamics.model import GyroModel
     from mrig_sim.params import ParameterSet
 
-    params = ParameterSet({**QUIET, "noise.angle_random_walk": arw, "seed": 5,
-                           "defects.density_amplitude": 1e-9})
-    est = static_arw(params, GyroModel.from_parameters(params),
-                     Protocol(static_duration=2.0, output_rate=500.0), Measurement({}))
-    assert est == pytest.approx(arw * DEG_RT_H_PER_RAD_RT_S, rel=0.30)
+    out = []
+    for seed in seeds:
+        params = ParameterSet({**values, "seed": seed, "defects.density_amplitude": 1e-9})
+        out.append(static_arw(params, GyroModel.from_parameters(params),
+                              Protocol(static_duration=2.0, output_rate=500.0),
+                              Measurement({})))
+    return sum(out) / len(out)
+
+
+# The fit over 500 samples (2 s at 500 Hz, second half) scatters by 9-12 % between seeds
+# (relative std over seeds 0-7, measured); the mean of seeds 0-3 by ~6 %: 15 % is ~2.5 of
+# those, and the seeds are fixed, so each check is deterministic.
+@pytest.mark.parametrize("arw", [3e-5, 1e-4])
+def test_static_segment_arw_estimate_of_the_arw_parameter(arw):
+    """Only noise.angle_random_walk on: the estimate is that parameter."""
+    est = _mean_arw({**QUIET, "noise.angle_random_walk": arw})
+    assert est == pytest.approx(arw * DEG_RT_H_PER_RAD_RT_S, rel=0.15)
 
 
 def test_static_segment_arw_with_every_noise_source_matches_the_prediction():
     """Default noise (thermomechanical + readout chain) plus 3e-5 rad/s^0.5: the estimate
     agrees with the ARW predicted from the parameters (mrig_sim.analysis.allan.predicted_adev,
-    white rate terms in quadrature; the readout's white angle noise is not ARW) within the
-    same 30 %; the second difference of the rate would have read 3.5x more (the angle noise)."""
+    white rate terms in quadrature; the readout's white angle noise is not ARW); the second
+    difference of the rate would have read 3.5x more (the angle noise)."""
     import numpy as np
 
     from mrig_sim.analysis.allan import predicted_adev
-    from mrig_sim.dynamics.model import GyroModel
     from mrig_sim.params import ParameterSet
 
-    params = ParameterSet({"noise.angle_random_walk": 3e-5, "seed": 5,
-                           "defects.density_amplitude": 1e-9})
-    est = static_arw(params, GyroModel.from_parameters(params),
-                     Protocol(static_duration=2.0, output_rate=500.0), Measurement({}))
-    _, predicted = predicted_adev(params, np.array([1.0]))
-    assert est == pytest.approx(predicted * DEG_RT_H_PER_RAD_RT_S, rel=0.30)
+    values = {"noise.angle_random_walk": 3e-5}
+    _, predicted = predicted_adev(ParameterSet(values), np.array([1.0]))
+    assert _mean_arw(values) == pytest.approx(predicted * DEG_RT_H_PER_RAD_RT_S, rel=0.15)
 
 
 def test_static_segment_without_noise_has_zero_arw():
