@@ -27,6 +27,8 @@ setup(
         'mcap',
         'rosbags',
         'tqdm',
+        'dask[distributed]',
+        'pyarrow',
     ],
     extras_require={
         # `colcon test` runs pytest only when this extra lists it.

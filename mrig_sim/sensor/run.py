@@ -30,6 +30,7 @@ from mrig_sim.dynamics.model import GyroModel
 from mrig_sim.dynamics.noise import fast_force_covariance, integrate_fast_with_noise
 from mrig_sim.params import ParameterSet
 from mrig_sim.dynamics.orbital import rim_amplitude, whole_turn_mean_rate
+from mrig_sim.resonator.reduction import ReducedBasis
 
 from .core import THERMAL_STREAM
 from .profiles import RateProfile
@@ -126,13 +127,15 @@ def _last_constant_window(profile: RateProfile, duration: float,
 
 def simulate(params: Mapping[str, object], profile: RateProfile, duration: float,
              output_rate: float = 1000.0, model: str = "averaged",
-             progress: Callable[[float], None] | None = None) -> RunResult:
+             progress: Callable[[float], None] | None = None,
+             basis: ReducedBasis | None = None) -> RunResult:
     """Run the gyro for ``duration`` s under ``profile``; samples at ``output_rate`` Hz.
 
     Stops early with status ``contact`` when the rim reaches the electrodes.  ``progress``
     (if given) is called with the simulated time after every output sample.  The readout
     (pattern angle, estimates, elements) is computed for all samples at the end, vectorised;
     it is the same arithmetic as :class:`~mrig_sim.sensor.readout.GyroReadout`.
+    ``basis`` (optional) is a Ritz reduction to reuse when the structure matches.
     """
     if not (math.isfinite(duration) and duration > 0):
         raise ValueError(f"--duration must be a positive number of seconds, got {duration!r}")
@@ -141,8 +144,8 @@ def simulate(params: Mapping[str, object], profile: RateProfile, duration: float
     if model not in ("averaged", "full"):
         raise ValueError(f"--model must be 'averaged' or 'full', got {model!r}")
     if model == "averaged":
-        return _simulate_core(params, profile, duration, output_rate, progress)
-    gyro = GyroModel.from_parameters(params)
+        return _simulate_core(params, profile, duration, output_rate, progress, basis)
+    gyro = GyroModel.from_parameters(params, basis=basis)
     n_out = int(math.floor(duration * output_rate + 1e-9))
     times = np.arange(n_out + 1) / output_rate
     x0 = gyro.initial_state()
@@ -171,7 +174,8 @@ def simulate(params: Mapping[str, object], profile: RateProfile, duration: float
 
 
 def _simulate_core(params: Mapping[str, object], profile: RateProfile, duration: float,
-                   output_rate: float, progress: Callable[[float], None] | None) -> RunResult:
+                   output_rate: float, progress: Callable[[float], None] | None,
+                   basis: ReducedBasis | None = None) -> RunResult:
     """The averaged model through :class:`~mrig_sim.sensor.core.GyroCore`, sample for sample
     as :func:`mrig_sim.recording.batch.write_batch_bag` drives it (same stamps, same segments,
     same seeded noise): ``--csv``/``--json`` give the bag's output."""
@@ -182,7 +186,7 @@ def _simulate_core(params: Mapping[str, object], profile: RateProfile, duration:
     pset = params if isinstance(params, ParameterSet) else ParameterSet(params)
     pset = pset.updated({"publish_rate": float(output_rate), "rate_input.source": "profile",
                          "rate_input.profile": profile.spec})
-    core = GyroCore(pset)
+    core = GyroCore(pset, model=GyroModel.from_parameters(pset, basis=basis))
     n_out = int(math.floor(duration * output_rate + 1e-9))
     period_ns = 1e9 / output_rate
     source = ProfileRateInput(profile, origin=0.0)
