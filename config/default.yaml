@@ -43,6 +43,8 @@ mrig_gyro:
       dc_voltage: 10.0  # [V] [0, 200]
       # amplitude dW of the 0/1 meander added to W (V = W + dW M(t))
       ac_voltage: 4.0  # [V] [0, 200]
+      # DC trim of the four electrode groups (electrode j at 15 deg j is in group j mod 4; group g sits at W + trim_g; each W + trim_g must lie in [0, 200] V)
+      trim_voltages: [0.0, 0.0, 0.0, 0.0]  # [V] 4 values, each in [-200, 200]
       # pump detuning sigma1: pump frequency Lambda = (2 + sigma1) omega; used when excitation.detuning_mode is 'fixed'
       detuning: -6.5e-04  # [-] [-0.1, 0.1]
       # 'tongue_center': the pump tracks twice the electrostatically softened natural frequency (drive PLL); 'fixed': use excitation.detuning

@@ -44,7 +44,11 @@ def test_every_parameter_with_its_default_and_type(capsys):
     values = flatten(doc["mrig_gyro"]["ros__parameters"])
     assert list(values) != [] and set(values) == {s.name for s in ALL_SPECS}
     for name, value in defaults().items():
-        assert values[name] == value and type(values[name]) is type(value), name
+        got = values[name]
+        if isinstance(value, tuple):        # float_array: a YAML list of floats
+            assert all(type(v) is float for v in got), name
+            got = tuple(got)
+        assert got == value and type(got) is type(value), name
     ParameterSet(values)
 
 

@@ -51,6 +51,30 @@ def gap_gradient(c: float, s: float, gc: float, gs: float) -> tuple[float, float
     return fc, fs
 
 
+@numba.njit(cache=True, fastmath=False)
+def channel_gradient(order: int, sine: bool, c: float, s: float) -> tuple[float, float]:
+    """grad Phi_m of a trim rim harmonic: Phi = Re(z^k) f_k (cos) or Im(z^k) f_k (sin),
+    ``z = C + i S``, ``f_k = 1 / (R (1 + R)^k)``, ``R = sqrt(1 - |z|^2)`` (docs/model.md 3.8).
+
+    ``grad Re z^k = k (Re z^(k-1), -Im z^(k-1))``, ``grad Im z^k = k (Im z^(k-1),
+    Re z^(k-1))``, ``f_k' = f_k (1/R + k/(1 + R)) / (2 R)`` (d/d|z|^2).  NaN for |z| >= 1.
+    """
+    sig = c * c + s * s
+    rr = math.sqrt(1.0 - sig) if sig < 1.0 else math.nan
+    f = 1.0 / (rr * (1.0 + rr) ** order)
+    df = f * (1.0 / rr + order / (1.0 + rr)) / (2.0 * rr)
+    # z^(k-1) and z^k by repeated multiplication
+    pr, pi = 1.0, 0.0
+    for _ in range(order - 1):
+        pr, pi = pr * c - pi * s, pr * s + pi * c
+    zr, zi = pr * c - pi * s, pr * s + pi * c
+    if sine:
+        val, gc, gs = zi, order * pi, order * pr
+    else:
+        val, gc, gs = zr, order * pr, -order * pi
+    return f * gc + 2.0 * df * val * c, f * gs + 2.0 * df * val * s
+
+
 #: layout of the packed coefficient vector of :func:`exact_flow_rhs`
 _LIN, _COR, _CUB = 0, 16, 32                  # 4x4, 4x4, 4x20 (row-major)
 _MINV, _E2, _GAP = 112, 116, 120             # 2x2, 2x2, 2
@@ -63,11 +87,19 @@ _MONO = np.array([(i, j, k) for i in range(4) for j in range(i, 4) for k in rang
 
 def pack_coefficients(lin: np.ndarray, cor: np.ndarray, cub: np.ndarray, minv: np.ndarray,
                       e2: np.ndarray, gap: np.ndarray, cos_psi: np.ndarray,
-                      sin_psi: np.ndarray, weight: np.ndarray) -> np.ndarray:
-    """One contiguous float64 vector with every coefficient of :func:`exact_flow_rhs`."""
-    return np.ascontiguousarray(np.concatenate([
-        np.ravel(lin), np.ravel(cor), np.ravel(cub), np.ravel(minv), np.ravel(e2),
-        np.ravel(gap), [float(len(cos_psi))], cos_psi, sin_psi, weight]), dtype=np.float64)
+                      sin_psi: np.ndarray, weight: np.ndarray,
+                      channels: tuple = ()) -> np.ndarray:
+    """One contiguous float64 vector with every coefficient of :func:`exact_flow_rhs`.
+
+    ``channels``: (order, sine, hessian (2x2), weight per psi point) of each trim rim
+    harmonic, appended after the psi grid as [count, then per channel k, sine, H, weights].
+    """
+    parts = [np.ravel(lin), np.ravel(cor), np.ravel(cub), np.ravel(minv), np.ravel(e2),
+             np.ravel(gap), [float(len(cos_psi))], cos_psi, sin_psi, weight,
+             [float(len(channels))]]
+    for order, sine, hess, w in channels:
+        parts += [[float(order), 1.0 if sine else 0.0], np.ravel(hess), np.ravel(w)]
+    return np.ascontiguousarray(np.concatenate(parts), dtype=np.float64)
 
 
 @numba.njit(cache=True, fastmath=False)
@@ -109,6 +141,30 @@ def exact_flow_rhs(x0: float, x1: float, x2: float, x3: float, rate: float,
         a1 += gcc * cp
         a2 -= gss * sp
         a3 += gss * cp
+    # trim rim harmonics (docs/model.md 3.8): e v_m(psi) [grad Phi_m - H_m q], H_m q in L0
+    base = _PSI + 3 * npsi
+    nch = int(coef[base])
+    pos = base + 1
+    for _ in range(nch):
+        order = int(coef[pos])
+        sine = coef[pos + 1] != 0.0
+        h00, h01, h10, h11 = coef[pos + 2], coef[pos + 3], coef[pos + 4], coef[pos + 5]
+        wpos = pos + 6
+        for i in range(npsi):
+            cp, sp = coef[_PSI + i], coef[_PSI + npsi + i]
+            w = coef[wpos + i]
+            c = x0 * cp + x1 * sp
+            s = x2 * cp + x3 * sp
+            fc, fs = channel_gradient(order, sine, c, s)
+            fc -= h00 * c + h01 * s
+            fs -= h10 * c + h11 * s
+            gcc = w * (m00 * fc + m01 * fs)
+            gss = w * (m10 * fc + m11 * fs)
+            a0 -= gcc * sp
+            a1 += gcc * cp
+            a2 -= gss * sp
+            a3 += gss * cp
+        pos = wpos + npsi
     return out[0] + a0, out[1] + a1, out[2] + a2, out[3] + a3
 
 

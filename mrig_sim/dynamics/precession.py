@@ -101,10 +101,11 @@ class PrecessionPrediction:
 
 
 def ideal_coefficients(basis: ReducedBasis, coeffs: ModalCoefficients) -> ModalCoefficients:
-    """The same voltages, Q, coverage and pump frequency on the defect-free disk."""
+    """The same voltages, Q, coverage and pump frequency on the defect-free disk (the trims
+    keep only their rotation-invariant part, the mean V^2 over the groups)."""
     return replace(coeffs, mass=np.array(basis.mass.ideal), stiffness=np.array(
         basis.stiffness.ideal), quartic=np.array(basis.quartic.ideal), damping_mismatch=0.0,
-        gap_amplitude=0.0)
+        gap_amplitude=0.0, electrode_channels=())
 
 
 def pumped_standing_wave(flow: SlowFlow) -> np.ndarray | None:

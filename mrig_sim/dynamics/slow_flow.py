@@ -53,6 +53,7 @@ class ExactPart:
     mass_inverse: np.ndarray
     hessian: np.ndarray
     gap: np.ndarray
+    channels: tuple = ()     # (order, sine, H_m, weight_m per psi point) of the trims
 
 
 @dataclass(frozen=True)
@@ -86,6 +87,9 @@ class SlowFlow:
             tensors = np.array([system.geometric_cubic] * len(psi))
         else:
             tensors = np.array([system.cubic_tensor_at(v) for v in volt2])   # (s, 2,2,2,2)
+            if system.channels:     # trims' rim harmonics (quartic truncation)
+                tensors = tensors - system.electrostatic * np.array(
+                    [system.trim_cubic_tensor_at(p) for p in psi])
         full = -np.einsum("spi,ij,sjklm,ska,slb,smc->pabc", proj, system.mass_inverse, tensors,
                           phi, phi, phi, optimize=True) / PHASE_POINTS
         cubic = np.zeros((4, len(MONOMIALS)))
@@ -103,7 +107,12 @@ class SlowFlow:
                 cos_psi=cos_psi, sin_psi=sin_psi, weight=np.ascontiguousarray(weight),
                 mass_inverse=np.ascontiguousarray(system.mass_inverse),
                 hessian=np.ascontiguousarray(system.electrostatic_quadratic),
-                gap=np.array(system.gap, dtype=float)))
+                gap=np.array(system.gap, dtype=float),
+                channels=tuple(
+                    (ch.order, ch.sine, np.array(ch.hessian), np.ascontiguousarray(
+                        w * system.electrostatic * system.channel_voltage_squared_at(
+                            ch, exact_psi) / (PSI_POINTS * system.nu)))
+                    for ch in system.channels)))
         return flow
 
     def __getstate__(self) -> dict:
@@ -140,7 +149,7 @@ class SlowFlow:
         coef = pack_coefficients(cleaned(self.linear), cleaned(self.coriolis),
                                  cleaned(self.cubic), cleaned(ex.mass_inverse),
                                  cleaned(ex.hessian), ex.gap, ex.cos_psi, ex.sin_psi,
-                                 ex.weight)
+                                 ex.weight, ex.channels)
         kernel = exact_flow_rhs
 
         def rhs(x0: float, x1: float, x2: float, x3: float, rate: float):
@@ -219,7 +228,8 @@ def _averaged_linear(system: ModalSystem, grid=None) -> tuple[np.ndarray, np.nda
     eye = np.eye(2)
     lin_q = nu * nu * eye[None] - np.einsum(
         "ij,sjk->sik", minv, system.stiffness[None] - system.electrostatic
-        * volt2[:, None, None] * system.electrostatic_quadratic[None])
+        * (volt2[:, None, None] * system.electrostatic_quadratic[None]
+           + system.trim_linear_at(psi)))
     lin_dq = -nu * (minv @ system.damping_matrix)
     l0 = np.mean(np.einsum("spi,sij,sja->spa", proj, lin_q, phi)
                  + np.einsum("spi,ij,sja->spa", proj, lin_dq, dphi), axis=0)

@@ -24,7 +24,7 @@ import numpy as np
 
 from mrig_sim.resonator.reduction import ModalCoefficients
 
-from .exact_electrostatics import gap_gradient
+from .exact_electrostatics import channel_gradient, gap_gradient
 
 J = np.array([[0.0, 1.0], [-1.0, 0.0]])
 
@@ -65,6 +65,7 @@ class ModalSystem:
     electrostatics_model: str = "quartic"
     meander_harmonics: tuple[float, ...] = ()   # P3, P5, ... of sin(k Lambda t), k = 3, 5
     gap: tuple[float, float] = (0.0, 0.0)       # g cos phi_g, g sin phi_g
+    channels: tuple = ()                        # trims' rim harmonics (ElectrodeChannel)
 
     @classmethod
     def from_coefficients(cls, coeffs: ModalCoefficients) -> ModalSystem:
@@ -80,7 +81,8 @@ class ModalSystem:
                    electrostatics_model=coeffs.electrostatics_model,
                    meander_harmonics=tuple(coeffs.meander_harmonics),
                    gap=(coeffs.gap_amplitude * math.cos(coeffs.gap_angle),
-                        coeffs.gap_amplitude * math.sin(coeffs.gap_angle)))
+                        coeffs.gap_amplitude * math.sin(coeffs.gap_angle)),
+                   channels=tuple(coeffs.electrode_channels))
 
     @property
     def exact(self) -> bool:
@@ -98,6 +100,30 @@ class ModalSystem:
         out = p0 + p1 * np.sin(2.0 * psi) + p2 * np.cos(4.0 * psi)
         for j, pk in enumerate(self.meander_harmonics):   # sin(k Lambda t), k = 3, 5, ...
             out = out + pk * np.sin(2.0 * (2 * j + 3) * psi)
+        return out
+
+    @staticmethod
+    def channel_voltage_squared_at(channel, psi: np.ndarray | float) -> np.ndarray | float:
+        """v_m [V^2] of one trim rim harmonic at fast phase psi (same time basis as V^2)."""
+        p0, p1, p2 = channel.voltage_squared
+        out = p0 + p1 * np.sin(2.0 * psi) + p2 * np.cos(4.0 * psi)
+        for j, pk in enumerate(channel.higher):
+            out = out + pk * np.sin(2.0 * (2 * j + 3) * psi)
+        return out
+
+    def trim_linear_at(self, psi: np.ndarray) -> np.ndarray:
+        """sum_m v_m(psi) H_m (s, 2, 2) [V^2]: the trims' linear electrostatic part."""
+        out = np.zeros((len(psi), 2, 2))
+        for ch in self.channels:
+            out += self.channel_voltage_squared_at(ch, psi)[:, None, None] * ch.hessian[None]
+        return out
+
+    def trim_cubic_tensor_at(self, psi: float) -> np.ndarray:
+        """sum_m v_m(psi) T_m: cubic force tensor of the trims' quartic co-energy (quartic
+        model)."""
+        out = np.zeros((2, 2, 2, 2))
+        for ch in self.channels:
+            out += self.channel_voltage_squared_at(ch, psi) * cubic_force_tensor(ch.quartic)
         return out
 
     def cubic_tensor_at(self, volt2: float) -> np.ndarray:
@@ -125,11 +151,23 @@ class ModalSystem:
             f_c += el * fe_c
             f_s += el * fe_s
             k = self.stiffness
+            for ch in self.channels:      # trims' rim harmonics (docs/model.md 3.8)
+                vm = -self.electrostatic * self.channel_voltage_squared_at(ch, psi)
+                fm_c, fm_s = channel_gradient(ch.order, ch.sine, c, s)
+                f_c += vm * fm_c
+                f_s += vm * fm_s
         else:
             ge = self._electrostatic_monomials
             f_c += el * (ge[0] * c3 + ge[1] * c2s + ge[2] * cs2 + ge[3] * s3)
             f_s += el * (ge[4] * c3 + ge[5] * c2s + ge[6] * cs2 + ge[7] * s3)
             k = self.stiffness - self.electrostatic * volt2 * self.electrostatic_quadratic
+            if self.channels:             # trims' rim harmonics, truncated at quartic order
+                k = k - self.electrostatic * self.trim_linear_at(np.array([psi]))[0]
+                t = self.trim_cubic_tensor_at(psi)
+                qv = np.array([c, s])
+                ft = -self.electrostatic * np.einsum("ijkl,j,k,l->i", t, qv, qv, qv)
+                f_c += float(ft[0])
+                f_s += float(ft[1])
         d = self.damping_matrix
         gyro = 2.0 * self.eta * rate_hat
         f_c += d[0, 0] * dc + d[0, 1] * ds + gyro * ds + k[0, 0] * c + k[0, 1] * s

@@ -309,6 +309,8 @@ class GyroNode(Node):
                 continue
             if spec.kind == "float" and p.type_ != Parameter.Type.DOUBLE:
                 p = Parameter(p.name, value=float(value))
+            if spec.kind == "float_array" and p.type_ != Parameter.Type.DOUBLE_ARRAY:
+                p = Parameter(p.name, value=list(value))
             out.append(p)
         return out
 
@@ -342,8 +344,9 @@ class GyroNode(Node):
                                            reason=f"recording.enabled: cannot open the bag: {exc}")
         self._target = new
         if self._recorder is not None:
-            self._recorder.write_parameter_event(now_ns, changed={p.name: p.value
-                                                                  for p in parameters})
+            self._recorder.write_parameter_event(now_ns, changed={
+                p.name: list(p.value) if hasattr(p.value, "__len__")
+                and not isinstance(p.value, str) else p.value for p in parameters})
         if old["recording.enabled"] and not new["recording.enabled"]:
             self._close_recording()
         return SetParametersResult(successful=True)

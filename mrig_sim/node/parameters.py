@@ -28,7 +28,8 @@ from rclpy.parameter import Parameter
 from mrig_sim.params import ALL_SPECS, SPECS_BY_NAME, ParameterSpec
 
 _TYPES = {"float": ParameterType.PARAMETER_DOUBLE, "int": ParameterType.PARAMETER_INTEGER,
-          "str": ParameterType.PARAMETER_STRING, "bool": ParameterType.PARAMETER_BOOL}
+          "str": ParameterType.PARAMETER_STRING, "bool": ParameterType.PARAMETER_BOOL,
+          "float_array": ParameterType.PARAMETER_DOUBLE_ARRAY}
 
 #: cross-parameter rules stated in the descriptors (checked by ParameterSet validation)
 _EXTRA_RULES = {
@@ -79,6 +80,8 @@ def ros_value(spec: ParameterSpec, value: object) -> object:
     """A Python value of the ROS type of ``spec`` (ints become floats for float parameters)."""
     if spec.kind == "float" and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
+    if spec.kind == "float_array":
+        return [float(v) for v in value]
     return value
 
 
@@ -103,9 +106,18 @@ def coerce_overrides(overrides: dict[str, Parameter]) -> list[str]:
 
 def schema_updates(parameters) -> dict[str, object]:
     """{name: value} of the schema parameters in a list of rclpy Parameters (others skipped)."""
-    return {p.name: p.value for p in parameters if p.name in SPECS_BY_NAME}
+    out = {}
+    for p in parameters:
+        if p.name in SPECS_BY_NAME:
+            value = p.value
+            if SPECS_BY_NAME[p.name].kind == "float_array" and hasattr(value, "__len__") \
+                    and not isinstance(value, str):
+                value = tuple(value)        # rclpy gives array.array('d') for DOUBLE_ARRAY
+            out[p.name] = value
+    return out
 
 
 def parameters_json(params: Mapping[str, object]) -> str:
     """JSON of a full parameter set (sorted keys), as stored in a bag's custom_data."""
-    return json.dumps({k: params[k] for k in sorted(params)}, sort_keys=True)
+    return json.dumps({k: list(params[k]) if isinstance(params[k], tuple) else params[k]
+                       for k in sorted(params)}, sort_keys=True)

@@ -45,6 +45,9 @@ def yaml_scalar(spec: ParameterSpec, value: object) -> str:
         return "true" if value else "false"
     if spec.kind == "int":
         return str(int(value))
+    if spec.kind == "float_array":
+        item = ParameterSpec(spec.name, "float", 0.0, spec.unit, "")
+        return "[" + ", ".join(yaml_scalar(item, v) for v in value) + "]"
     if spec.kind == "float":
         x = float(value)
         if x != 0.0 and not 1e-3 <= abs(x) < 1e6:
@@ -63,6 +66,8 @@ def range_comment(spec: ParameterSpec) -> str:
     suffix = f" {spec.unit}"
     if spec.unit not in ("", "1") and text.endswith(suffix):
         text = text[: -len(suffix)]
+    if spec.kind == "float_array":
+        text = text.replace(suffix, "") if spec.unit not in ("", "1") else text
     if spec.kind == "int" and spec.minimum is not None and spec.maximum is not None:
         text = f"{text[0]}{int(spec.minimum)}, {int(spec.maximum)}{text[-1]}"   # exact bounds
     return f"[{unit}] {text}"

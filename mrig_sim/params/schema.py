@@ -22,7 +22,8 @@ class ParameterSpec:
 
     Attributes:
         name: dotted name, e.g. ``geometry.outer_radius``.
-        kind: ``float``, ``int``, ``str`` or ``bool``.
+        kind: ``float``, ``int``, ``str``, ``bool`` or ``float_array`` (a fixed-length
+            tuple of floats, ROS DOUBLE_ARRAY; ``minimum``/``maximum`` bound every element).
         default: default value (of type ``kind``).
         unit: SI unit string ("m", "Pa", "V", "rad", "1" for dimensionless, "" for none).
         description: one line for ``--help`` and the ROS descriptor.
@@ -45,6 +46,7 @@ class ParameterSpec:
     max_exclusive: bool = False
     choices: tuple[str, ...] | None = None
     group: str = "structure"
+    length: int | None = None
 
     def range_text(self) -> str:
         """Human-readable allowed range, e.g. ``(0, 0.1] m``."""
@@ -59,6 +61,8 @@ class ParameterSpec:
         left = "(" if (self.minimum is None or self.min_exclusive) else "["
         right = ")" if (self.maximum is None or self.max_exclusive) else "]"
         unit = f" {self.unit}" if self.unit not in ("", "1") else ""
+        if self.kind == "float_array":
+            return f"{self.length} values, each in {left}{lo}, {hi}{right}{unit}"
         return f"{left}{lo}, {hi}{right}{unit}"
 
 
@@ -102,6 +106,10 @@ SPECS: tuple[ParameterSpec, ...] = (
     _f("excitation.ac_voltage", 4.0, "V",
        "amplitude dW of the 0/1 meander added to W (V = W + dW M(t))", 0.0, 200.0,
        group="tuning"),
+    ParameterSpec("excitation.trim_voltages", "float_array", (0.0, 0.0, 0.0, 0.0), "V",
+                  "DC trim of the four electrode groups (electrode j at 15 deg j is in group "
+                  "j mod 4; group g sits at W + trim_g; each W + trim_g must lie in [0, 200] V)",
+                  -200.0, 200.0, group="tuning", length=4),
     _f("excitation.detuning", -6.5e-4, "1",
        "pump detuning sigma1: pump frequency Lambda = (2 + sigma1) omega; used when "
        "excitation.detuning_mode is 'fixed'", -0.1, 0.1, group="tuning"),

@@ -29,6 +29,8 @@ def validate_value(spec: ParameterSpec, value: object) -> object:
     rejected; numbers must lie in the spec's range; strings must be one of ``choices``.
     """
     name = spec.name
+    if spec.kind == "float_array":
+        return _validate_array(spec, value)
     if spec.kind == "bool":
         if not isinstance(value, bool):
             raise ParameterError(f"{name}: expected a bool, got {type(value).__name__} {value!r}")
@@ -62,6 +64,47 @@ def validate_value(spec: ParameterSpec, value: object) -> object:
     return value
 
 
+def _validate_array(spec: ParameterSpec, value: object) -> tuple[float, ...]:
+    """A ``float_array`` value (list, tuple, ROS array.array, numpy) as a tuple of floats."""
+    name = spec.name
+    if isinstance(value, (str, bytes, bool)) or not hasattr(value, "__len__"):
+        raise ParameterError(f"{name}: expected a list of {spec.length} floats "
+                             f"({spec.range_text()}), got {type(value).__name__} {value!r}")
+    items = list(value)
+    if len(items) != spec.length:
+        raise ParameterError(f"{name}: expected {spec.length} values, got {len(items)} "
+                             f"({items!r}); allowed: {spec.range_text()}")
+    out = []
+    for item in items:
+        if isinstance(item, bool) or not isinstance(item, (int, float)):
+            try:
+                item = float(item)          # numpy scalars
+            except (TypeError, ValueError):
+                raise ParameterError(f"{name}: {item!r} is not a number; expected "
+                                     f"{spec.range_text()}") from None
+        x = float(item)
+        if not math.isfinite(x):
+            raise ParameterError(f"{name}: {x!r} is not finite; expected {spec.range_text()}")
+        if (spec.minimum is not None and x < spec.minimum) or (
+                spec.maximum is not None and x > spec.maximum):
+            raise ParameterError(f"{name}: {x!r} is out of range; expected "
+                                 f"{spec.range_text()}")
+        out.append(x)
+    return tuple(out)
+
+
+def check_group_voltages(dc_voltage: float, trims: tuple[float, ...],
+                         lo: float = 0.0, hi: float = 200.0) -> None:
+    """Every electrode group's DC voltage W + trim_g must lie in the voltage range [V]."""
+    for g, trim in enumerate(trims):
+        v = dc_voltage + trim
+        if not lo <= v <= hi:
+            raise ParameterError(
+                f"excitation.trim_voltages: group {g} at W + trim = {dc_voltage!r} + {trim!r} "
+                f"= {v:g} V is outside [{lo:g}, {hi:g}] V (excitation.dc_voltage + each trim "
+                f"must stay in the voltage range)")
+
+
 def check_geometry(outer_radius: float, inner_radius: float, gap: float) -> None:
     """Cross-parameter rules of the geometry that no single range can express."""
     a, b, d = outer_radius, inner_radius, gap
@@ -84,6 +127,9 @@ def _check_consistency(values: Mapping[str, object]) -> None:
     names = ("geometry.outer_radius", "geometry.inner_radius", "geometry.gap")
     if all(n in values for n in names):
         check_geometry(*(float(values[n]) for n in names))
+    if "excitation.trim_voltages" in values and "excitation.dc_voltage" in values:
+        check_group_voltages(float(values["excitation.dc_voltage"]),
+                             tuple(values["excitation.trim_voltages"]))
 
 
 class ParameterSet(Mapping[str, object]):

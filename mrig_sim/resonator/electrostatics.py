@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -114,3 +115,109 @@ def exact_hessian_at_rest(gap_amplitude: float, gap_angle: float) -> np.ndarray:
     ``Phi = |q|^2/2 - (3/4) g [(C^2 - S^2) cos phi_g - 2 C S sin phi_g] + O(|q|^4)``."""
     gc, gs = gap_amplitude * math.cos(gap_angle), gap_amplitude * math.sin(gap_angle)
     return np.eye(2) - 1.5 * np.array([[gc, -gs], [-gs, -gc]])
+
+
+# --- electrode groups and trims (docs/model.md section 3.8) ----------------------------------
+
+#: electrodes on the rim (paper Fig. 3): electrode j at 15 deg * j belongs to group j mod 4
+ELECTRODE_COUNT = 24
+GROUP_COUNT = 4
+#: largest fast-phase harmonic k = m / n of an electrode-pattern harmonic m that is modelled
+MAX_CHANNEL_ORDER = 8
+
+
+@dataclass(frozen=True)
+class ElectrodeChannel:
+    """One rim harmonic of V^2(phi, t)/c created by unequal group voltages.
+
+    ``v(phi, t) = V^2(phi, t) / c`` contains ``v_m(t) cos(m phi)`` (``sine`` False) or
+    ``v_m(t) sin(m phi)`` (``sine`` True) with ``m = order * n``; its co-energy per unit e is
+    ``Phi_m = Re(z^k) / (R (1 + R)^k)`` (cos) or ``Im(z^k) / (R (1 + R)^k)`` (sin),
+    ``z = C + i S``, ``k = order``, ``R = sqrt(1 - |z|^2)``.  ``voltage_squared`` (P0, P1, P2)
+    and ``higher`` (P3, P5, ...) [V^2] are v_m's meander harmonics, the same time basis as
+    the mean V^2.
+    """
+
+    order: int
+    sine: bool
+    voltage_squared: tuple[float, float, float]
+    higher: tuple[float, ...] = ()
+
+    @property
+    def hessian(self) -> np.ndarray:
+        """Hessian of Phi_m at q = 0 (2x2): nonzero for k = 2 only (Phi_2 ~ Q2 / 4)."""
+        if self.order != 2:
+            return np.zeros((2, 2))
+        if self.sine:
+            return np.array([[0.0, 0.5], [0.5, 0.0]])
+        return np.array([[0.5, 0.0], [0.0, -0.5]])
+
+    @property
+    def quartic(self) -> np.ndarray:
+        """Fourth-order part of Phi_m on (C^4, C^3 S, C^2 S^2, C S^3, S^4) (quartic model):
+        k = 2: |z|^2 Re/Im(z^2)/4; k = 4: Re/Im(z^4)/16; other orders: none."""
+        if self.order == 2:
+            return np.array([0.0, 0.5, 0.0, 0.5, 0.0]) if self.sine else np.array(
+                [0.25, 0.0, 0.0, 0.0, -0.25])
+        if self.order == 4:
+            return np.array([0.0, 0.25, 0.0, -0.25, 0.0]) if self.sine else np.array(
+                [1.0, 0.0, -6.0, 0.0, 1.0]) / 16.0
+        return np.zeros(5)
+
+
+def electrode_group_weights(mode_number: int, coverage: float) -> list[tuple[int, bool,
+                                                                              np.ndarray]]:
+    """(k, sine, w_g) of every rim harmonic of the group indicator functions over c.
+
+    Group g holds the 6 electrodes at (g + 4 i) 15 deg, each of angular width c 2 pi/24
+    centred there; its indicator is ``c/4 + sum_l (2/(pi l)) sin(l pi c/4) cos(6 l phi
+    - l g pi/2)``.  So ``v = V^2(phi)/c`` has the mean ``sum_g V_g^2 / 4`` and, at
+    ``m = 6 l``, ``cos(m phi) sum_g w_g V_g^2`` with ``w_g = A_l cos(l g pi/2)`` and
+    ``sin(m phi) sum_g A_l sin(l g pi/2) V_g^2``, ``A_l = 2 sin(l pi c/4)/(pi l c)``.
+    Kept: m a multiple of n with an even k = m/n <= 8 (odd k average out of the slow flow
+    exactly; see docs/model.md 3.8) and l not a multiple of 4 (those harmonics, 24 j, have
+    equal weights on every group: the uniform-voltage pattern harmonics, not modelled).
+    """
+    n = int(mode_number)
+    out = []
+    for ell in range(1, MAX_CHANNEL_ORDER * n // 6 + 1):
+        m = 6 * ell
+        if ell % 4 == 0 or m % n or (m // n) % 2 or m // n > MAX_CHANNEL_ORDER:
+            continue
+        amp = 2.0 * math.sin(ell * math.pi * coverage / 4.0) / (math.pi * ell * coverage)
+        g = np.arange(GROUP_COUNT)
+        for sine, w in ((False, np.cos(ell * g * math.pi / 2.0)),
+                        (True, np.sin(ell * g * math.pi / 2.0))):
+            w = np.where(np.abs(w) < 1e-12, 0.0, w) * amp
+            if np.any(w != 0.0):
+                out.append((m // n, sine, w))
+    return out
+
+
+def group_voltage_harmonics(model: str, dc_voltage: float, ac_voltage: float,
+                            trims: tuple[float, ...], mode_number: int, coverage: float
+                            ) -> tuple[tuple[float, float, float], tuple[float, ...],
+                                       tuple[ElectrodeChannel, ...]]:
+    """Mean V^2 harmonics over the groups and the channels the trims create.
+
+    Group g is driven by V_g = W + trim_g + dW M(t).  Returns ((P0, P1, P2), higher) of
+    ``sum_g V_g^2 / 4`` (identical to :func:`voltage_harmonics` for equal trims) and the
+    :class:`ElectrodeChannel` list (empty for equal trims).
+    """
+    trims = tuple(float(t) for t in trims)
+    if all(t == trims[0] for t in trims):
+        volt2, higher = voltage_harmonics(model, dc_voltage + trims[0], ac_voltage)
+        return volt2, higher, ()
+    per_group = [voltage_harmonics(model, dc_voltage + t, ac_voltage) for t in trims]
+    base = np.array([pg[0] for pg in per_group])                  # (4, 3)
+    high = np.array([pg[1] for pg in per_group]).reshape(GROUP_COUNT, -1)
+    volt2 = tuple(float(v) for v in base.mean(axis=0))
+    higher = tuple(float(v) for v in high.mean(axis=0))
+    channels = []
+    for order, sine, w in electrode_group_weights(mode_number, coverage):
+        p = w @ base
+        if np.max(np.abs(p)) <= 1e-14 * max(float(np.max(np.abs(base))), 1e-300):
+            continue
+        channels.append(ElectrodeChannel(order, sine, tuple(float(v) for v in p),
+                                         tuple(float(v) for v in w @ high)))
+    return volt2, higher, tuple(channels)

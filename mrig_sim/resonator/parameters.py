@@ -11,7 +11,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, fields
 
 from mrig_sim.params import SPECS_BY_NAME, ParameterSet, validate_value
-from mrig_sim.params.values import check_geometry
+from mrig_sim.params.values import check_geometry, check_group_voltages
 
 
 def _validate(obj: object, prefix: str) -> None:
@@ -55,15 +55,19 @@ class Excitation:
         ac_voltage: dW [V].
         detuning: sigma1, pump Lambda = (2 + sigma1) omega (used in ``fixed`` mode).
         detuning_mode: ``tongue_center`` or ``fixed``.
+        trim_voltages: DC trims of the four electrode groups [V] (group g at W + trim_g;
+            electrode j at 15 deg j belongs to group j mod 4; docs/model.md section 3.8).
     """
 
     dc_voltage: float = 10.0
     ac_voltage: float = 4.0
     detuning: float = -6.5e-4
     detuning_mode: str = "tongue_center"
+    trim_voltages: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         _validate(self, "excitation")
+        check_group_voltages(self.dc_voltage, self.trim_voltages)
 
 
 @dataclass(frozen=True)

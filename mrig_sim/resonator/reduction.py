@@ -35,10 +35,12 @@ import numpy as np
 from .eigen import ModeShape, solve_modes
 from .electrostatics import (  # noqa: F401 - re-exported (public names of this module before)
     GAP_PHI_POINTS_PER_N,
+    ElectrodeChannel,
     damping_matrix,
     electrostatic_forms,
     exact_hessian_at_rest,
     exact_meander_harmonics,
+    group_voltage_harmonics,
     isotropic_cubic,
     meander_voltage_harmonics,
     voltage_harmonics,
@@ -250,6 +252,12 @@ class ModalCoefficients:
             order in g; exact meander) or ``quartic`` (the paper's truncation).
         meander_harmonics: (P3, P5, P7) [V^2] of sin(3 Lambda t), sin(5 Lambda t), ...
             (exact meander only; empty for the paper's first-harmonic expansion).
+        trim_voltages: DC trims of the four electrode groups [V]; ``voltage_squared`` and
+            ``meander_harmonics`` are then the mean over the groups.
+        coverage: ``electrodes.coverage`` (the trims' rim harmonics depend on it).
+        electrode_channels: the rim harmonics of V^2 the trims create
+            (:class:`~mrig_sim.resonator.electrostatics.ElectrodeChannel`; empty for equal
+            trims): force ``-e sum_m v_m(tau) grad Phi_m(q)`` (docs/model.md 3.8).
     """
 
     omega: float
@@ -269,12 +277,29 @@ class ModalCoefficients:
     gap_angle: float = 0.0
     electrostatics_model: str = "quartic"
     meander_harmonics: tuple[float, ...] = ()
+    trim_voltages: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
+    coverage: float = 1.0
+    electrode_channels: tuple[ElectrodeChannel, ...] = ()
 
-    def with_voltages(self, dc_voltage: float, ac_voltage: float) -> ModalCoefficients:
+    def with_voltages(self, dc_voltage: float, ac_voltage: float,
+                      trim_voltages: tuple[float, ...] | None = None) -> ModalCoefficients:
         """The same coefficients for other voltages (meander of this electrostatics model;
-        the detuning is kept)."""
-        volt2, higher = voltage_harmonics(self.electrostatics_model, dc_voltage, ac_voltage)
-        return replace(self, voltage_squared=volt2, meander_harmonics=higher)
+        the detuning is kept; the trims too unless ``trim_voltages`` is given)."""
+        trims = self.trim_voltages if trim_voltages is None else tuple(trim_voltages)
+        volt2, higher, channels = group_voltage_harmonics(
+            self.electrostatics_model, dc_voltage, ac_voltage, trims, self.mode_number,
+            self.coverage)
+        return replace(self, voltage_squared=volt2, meander_harmonics=higher,
+                       trim_voltages=trims, electrode_channels=channels)
+
+    @property
+    def static_trim_matrix(self) -> np.ndarray:
+        """sum_m P0_m H_m [V^2]: static linear electrostatic stiffness of the trims' rim
+        harmonics (2x2, traceless; H_m the Hessian of Phi_m at rest)."""
+        out = np.zeros((2, 2))
+        for ch in self.electrode_channels:
+            out += ch.voltage_squared[0] * ch.hessian
+        return out
 
     @property
     def mass_inverse(self) -> np.ndarray:
@@ -309,7 +334,8 @@ class ModalCoefficients:
     def static_stiffness_matrix(self) -> np.ndarray:
         """K - e P0 E2: linear stiffness with the static electrostatic part (2x2)."""
         e2 = self.electrostatic_forms[0]
-        return self.stiffness - self.electrostatic * self.voltage_squared[0] * e2
+        return self.stiffness - self.electrostatic * (self.voltage_squared[0] * e2
+                                                      + self.static_trim_matrix)
 
     @property
     def cubic_geometric(self) -> float:
@@ -410,16 +436,18 @@ def modal_coefficients(basis: ReducedBasis, quality_factor: float, excitation: E
     stiffness = basis.stiffness.value(de, pe)
     quartic = basis.quartic.value(de, pe)
     gyro = basis.gyroscopic.value(dr, pr)
-    higher: tuple[float, ...] = ()
+    trims = tuple(excitation.trim_voltages)
+    volt2, higher, channels = group_voltage_harmonics(
+        electrostatics_model, excitation.dc_voltage, excitation.ac_voltage, trims,
+        basis.mode_number, electrode_coverage)
     if electrostatics_model == "exact":
-        volt2, higher = exact_meander_harmonics(excitation.dc_voltage, excitation.ac_voltage)
         e2 = exact_hessian_at_rest(defects.gap_amplitude, defects.gap_angle)
     else:
-        volt2 = meander_voltage_harmonics(excitation.dc_voltage, excitation.ac_voltage)
         e2 = electrostatic_forms(basis.mode_number, defects.gap_amplitude, defects.gap_angle)[0]
     e = basis.electrostatic_per_volt2 * electrode_coverage
+    trim_static = sum((ch.voltage_squared[0] * ch.hessian for ch in channels), np.zeros((2, 2)))
     if excitation.detuning_mode == "tongue_center":
-        detuning = tongue_center_detuning(mass, stiffness, e * volt2[0] * e2)
+        detuning = tongue_center_detuning(mass, stiffness, e * (volt2[0] * e2 + trim_static))
     else:
         detuning = excitation.detuning
     return ModalCoefficients(
@@ -429,7 +457,8 @@ def modal_coefficients(basis: ReducedBasis, quality_factor: float, excitation: E
         detuning=detuning, damping_mismatch=defects.damping_mismatch,
         damping_angle=defects.damping_angle, gap_amplitude=defects.gap_amplitude,
         gap_angle=defects.gap_angle, electrostatics_model=electrostatics_model,
-        meander_harmonics=higher)
+        meander_harmonics=higher, trim_voltages=trims, coverage=float(electrode_coverage),
+        electrode_channels=channels)
 
 
 def coefficients_for(config: ResonatorConfig,
