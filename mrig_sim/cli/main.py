@@ -17,7 +17,7 @@ from mrig_sim.params import ParameterError
 from mrig_sim.resonator.errors import ResonatorError
 from mrig_sim.sensor.errors import SensorError
 
-from . import analysis_commands, commands, figures_command
+from . import analysis_commands, balance_command, commands, figures_command
 
 EXPECTED_ERRORS = (ParameterError, ResonatorError, DynamicsError, SensorError, OSError,
                    ValueError)
@@ -71,6 +71,20 @@ def build_parser() -> argparse.ArgumentParser:
     _add_parameter_options(p)
     p.add_argument("--json", action="store_true", help="print JSON (key 'coefficients')")
     p.set_defaults(func=commands.cmd_coefficients)
+
+    p = sub.add_parser("balance", help="electrode-group trims that cancel the split-induced "
+                                       "drift at the operating point",
+                       description="Newton on the Adler drift amplitude F of the pumped limit "
+                                   "cycle (phase reduction) over the four group trims; prints "
+                                   "the trims, F and the small-amplitude split before/after, "
+                                   "and the trade-off against nulling the split instead "
+                                   "(docs/model.md 7.3).")
+    _add_parameter_options(p)
+    p.add_argument("--json", action="store_true",
+                   help="print JSON (keys trim_voltages, split_before_hz, split_after_hz, "
+                        "drift_amplitude_before_rad_s, drift_amplitude_after_rad_s, "
+                        "principal_axis_before_rad, ...)")
+    p.set_defaults(func=balance_command.cmd_balance)
 
     p = sub.add_parser("simulate", help="run the gyro offline under a rate profile",
                        description="Integrate the averaged slow flow (or the full modal ODE) "
