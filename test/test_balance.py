@@ -101,3 +101,25 @@ def test_balance_with_ideal_disk_needs_no_trims():
 def test_balance_config_roundtrip():
     cfg = ResonatorConfig.from_parameters(ParameterSet(CASES["gap"]))
     assert cfg.excitation.trim_voltages == (0.0, 0.0, 0.0, 0.0)
+
+
+def test_presets():
+    from pathlib import Path
+
+    from mrig_sim.params import build_parameters
+    from mrig_sim.params.schema import SPECS, defaults
+
+    root = Path(__file__).resolve().parents[1] / "config"
+    paper = build_parameters(root / "paper.yaml")
+    assert all(paper[s.name] == defaults()[s.name] for s in SPECS)
+    fab = build_parameters(root / "as_fabricated.yaml")
+    for name in ("density", "stiffness", "gap"):
+        assert 1e-5 <= fab[f"defects.{name}_amplitude"] <= 1e-4
+    assert fab["defects.damping_mismatch"] == 1e-5
+    # its trims are balance's answer for its defects (to Newton's precision)
+    model = GyroModel.from_parameters(fab)
+    res = balance(model.basis, model.config)
+    assert max(abs(a - b) for a, b in zip(res.trim_voltages, fab["excitation.trim_voltages"],
+                                          strict=True)) < 1e-6
+    assert abs(model.precession_prediction.drift_amplitude
+               - res.damping_drift_amplitude_rad_s) < 1e-6 * res.drift_amplitude_before_rad_s
