@@ -101,6 +101,10 @@ def coerce_overrides(overrides: dict[str, Parameter]) -> list[str]:
                 and param.type_ == Parameter.Type.INTEGER):
             overrides[name] = Parameter(name, value=float(param.value))
             fixed.append(name)
+        elif (spec is not None and spec.kind == "float_array"
+                and param.type_ == Parameter.Type.INTEGER_ARRAY):
+            overrides[name] = Parameter(name, value=[float(v) for v in param.value])
+            fixed.append(name)
     return fixed
 
 
