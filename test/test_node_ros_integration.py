@@ -149,7 +149,8 @@ def test_generated_params_file_is_accepted_unchanged(tmp_path, key):
             assert probe.wait_for("imu", 1, 30.0), proc.output()
             names = [s.name for s in ALL_SPECS]
             expected = defaults()
-            got = dict(zip(names, probe.get(names)))
+            got = {n: tuple(v) if isinstance(v, (list, tuple)) or hasattr(v, "typecode") else v
+                   for n, v in zip(names, probe.get(names), strict=True)}   # arrays: tuples
             assert got == expected
             assert all(type(got[n]) is type(expected[n]) for n in names)
             assert "ignoring" not in proc.output() and "error" not in proc.output().lower()

@@ -47,11 +47,12 @@ def pair_trims(u: np.ndarray) -> tuple[float, float, float, float]:
     return (float(u[0]), float(u[1]), -float(u[0]), -float(u[1]))
 
 
-def adler_vector(basis: ReducedBasis, coeffs: ModalCoefficients) -> tuple[np.ndarray,
-                                                                          PrecessionPrediction]:
+def adler_vector(basis: ReducedBasis, coeffs: ModalCoefficients,
+                 steady_guess: np.ndarray | None = None) -> tuple[np.ndarray,
+                                                                  PrecessionPrediction]:
     """(Fc, Fs) [rad/s] of F(theta) = Fc cos 2 theta + Fs sin 2 theta, and the prediction."""
     flow = SlowFlow.from_system(ModalSystem.from_coefficients(coeffs))
-    pred = predict_precession(basis, coeffs, flow)
+    pred = predict_precession(basis, coeffs, flow, steady_guess)
     two = 2.0 * pred.drift_angle
     # F sin 2(theta - theta*) = F cos(2 theta*) sin 2 theta - F sin(2 theta*) cos 2 theta
     return np.array([-pred.drift_amplitude * math.sin(two),
@@ -107,10 +108,15 @@ def newton(residual: Callable[[np.ndarray], np.ndarray], scale: float,
                 du[k] = TRIM_STEP
                 jac[:, k] = (residual(u + du) - residual(u - du)) / (2.0 * TRIM_STEP)
             evals += 4
-        u_new = u + np.linalg.solve(jac, -r)
-        r_new = residual(u_new)
-        evals += 1
-        if np.linalg.norm(r_new) >= np.linalg.norm(r):
+        step = np.linalg.solve(jac, -r)
+        for _ in range(6):          # backtracking: a non-finite or larger residual halves
+            u_new = u + step
+            r_new = residual(u_new)
+            evals += 1
+            if np.all(np.isfinite(r_new)) and np.linalg.norm(r_new) < np.linalg.norm(r):
+                break
+            step = 0.5 * step
+        if not (np.all(np.isfinite(r_new)) and np.linalg.norm(r_new) < np.linalg.norm(r)):
             if not fresh:
                 jac = None          # stalled with an old Jacobian: rebuild it once
                 continue
@@ -165,12 +171,21 @@ def balance(basis: ReducedBasis, config: ResonatorConfig) -> BalanceResult:
     base = at(np.zeros(2))
 
     before_vec, before = adler_vector(basis, base)
+    guess = getattr(before, "_steady", None)
+
+    def drift(u: np.ndarray) -> np.ndarray:
+        return adler_vector(basis, at(u), guess)[0]
+
     scale = float(np.linalg.norm(before_vec))
-    u, _, evals = newton(lambda u: adler_vector(basis, at(u))[0], scale)
-    after_vec, after = adler_vector(basis, at(u))
+    if not math.isfinite(scale):
+        raise ValueError("balance: no stable pumped standing wave inside the gap at these "
+                         "voltages (excitation.ac_voltage below the threshold?): the drift "
+                         "amplitude F is undefined")
+    u, _, evals = newton(drift, scale)
+    after_vec, after = adler_vector(basis, at(u), guess)
     dev0 = float(np.linalg.norm(deviatoric_split(base)))
     u_split, _, _ = newton(lambda v: deviatoric_split(at(v)), max(dev0, 1e-300))
-    split_vec, _ = adler_vector(basis, at(u_split))
+    split_vec, _ = adler_vector(basis, at(u_split), guess)
     damping = 0.0
     if config.defects.damping_mismatch:
         only = Defects(damping_mismatch=config.defects.damping_mismatch,

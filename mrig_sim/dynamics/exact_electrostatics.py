@@ -141,30 +141,45 @@ def exact_flow_rhs(x0: float, x1: float, x2: float, x3: float, rate: float,
         a1 += gcc * cp
         a2 -= gss * sp
         a3 += gss * cp
-    # trim rim harmonics (docs/model.md 3.8): e v_m(psi) [grad Phi_m - H_m q], H_m q in L0
+    # trim rim harmonics (docs/model.md 3.8): e v_m(psi) [grad Phi_m - H_m q], H_m q in L0;
+    # one sqrt and one power series of z per psi point for all channels
     base = _PSI + 3 * npsi
     nch = int(coef[base])
-    pos = base + 1
-    for _ in range(nch):
-        order = int(coef[pos])
-        sine = coef[pos + 1] != 0.0
-        h00, h01, h10, h11 = coef[pos + 2], coef[pos + 3], coef[pos + 4], coef[pos + 5]
-        wpos = pos + 6
+    if nch > 0:
+        stride = 6 + npsi
         for i in range(npsi):
             cp, sp = coef[_PSI + i], coef[_PSI + npsi + i]
-            w = coef[wpos + i]
             c = x0 * cp + x1 * sp
             s = x2 * cp + x3 * sp
-            fc, fs = channel_gradient(order, sine, c, s)
-            fc -= h00 * c + h01 * s
-            fs -= h10 * c + h11 * s
-            gcc = w * (m00 * fc + m01 * fs)
-            gss = w * (m10 * fc + m11 * fs)
+            sig = c * c + s * s
+            rr = math.sqrt(1.0 - sig) if sig < 1.0 else math.nan
+            one_r = 1.0 + rr
+            fc = 0.0
+            fs = 0.0
+            for j in range(nch):
+                pos = base + 1 + j * stride
+                order = int(coef[pos])
+                w = coef[pos + 6 + i]
+                pr, pi = 1.0, 0.0                       # z^(k-1)
+                for _ in range(order - 1):
+                    pr, pi = pr * c - pi * s, pr * s + pi * c
+                zr, zi = pr * c - pi * s, pr * s + pi * c
+                f = 1.0 / (rr * one_r ** order)
+                df = f * (1.0 / rr + order / one_r) / (2.0 * rr)
+                if coef[pos + 1] != 0.0:
+                    val, gc_, gs_ = zi, order * pi, order * pr
+                else:
+                    val, gc_, gs_ = zr, order * pr, -order * pi
+                gxc = f * gc_ + 2.0 * df * val * c - (coef[pos + 2] * c + coef[pos + 3] * s)
+                gxs = f * gs_ + 2.0 * df * val * s - (coef[pos + 4] * c + coef[pos + 5] * s)
+                fc += w * gxc
+                fs += w * gxs
+            gcc = m00 * fc + m01 * fs
+            gss = m10 * fc + m11 * fs
             a0 -= gcc * sp
             a1 += gcc * cp
             a2 -= gss * sp
             a3 += gss * cp
-        pos = wpos + npsi
     return out[0] + a0, out[1] + a1, out[2] + a2, out[3] + a3
 
 

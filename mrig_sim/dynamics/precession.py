@@ -127,20 +127,44 @@ def pumped_standing_wave(flow: SlowFlow) -> np.ndarray | None:
     return None if best is None else best[1]
 
 
+def refine_standing_wave(flow: SlowFlow, guess: np.ndarray) -> np.ndarray | None:
+    """A fixed point of ``flow`` (Omega = 0) near ``guess`` by Gauss-Newton (least squares:
+    the fixed points form a rotation family, the Jacobian is singular along it); None unless
+    it converges to |f| <= 1e-9 |J x| and is stable apart from the neutral rotation."""
+    x = np.array(guess, dtype=float)
+    for _ in range(30):
+        f = flow.rhs(x, 0.0)
+        jac = flow.jacobian(x, 0.0)
+        if np.linalg.norm(f) <= 1e-9 * max(np.linalg.norm(jac @ x), 1e-300):
+            eig = np.linalg.eigvals(jac).real
+            scale = max(1.0, float(np.max(np.abs(eig))))
+            eig = np.delete(eig, int(np.argmin(np.abs(eig))))
+            return x if np.all(eig < -1e-9 * scale) else None
+        x = x - np.linalg.lstsq(jac, f, rcond=1e-12)[0]
+        if not np.all(np.isfinite(x)):
+            return None
+    return None
+
+
 def predict_precession(basis: ReducedBasis, coeffs: ModalCoefficients,
-                       flow: SlowFlow | None = None) -> PrecessionPrediction:
+                       flow: SlowFlow | None = None,
+                       steady_guess: np.ndarray | None = None) -> PrecessionPrediction:
     """First-order phase reduction of all defects on the pumped limit cycle (see module doc).
 
     With the ideal flow f0, its pumped standing waves x*(theta) = R(theta) x*(0) and the left
     null vector w(theta) of its Jacobian (w . dx*/dtheta = 1), the defects move the pattern at
     ``F(theta) = w(theta) . [f(x*(theta)) - f0(x*(theta))]``; its first harmonic in 2 theta is
     ``F sin 2 (theta - theta_star)``.  ``flow`` is the slow flow of ``coeffs`` (built if None).
+    ``steady_guess``: a nearby standing wave, refined by :func:`refine_standing_wave` when the
+    root search over the phase misses the cycle (used by the balancing Newton iteration).
     """
     ideal = SlowFlow.from_system(ModalSystem.from_coefficients(ideal_coefficients(basis,
                                                                                   coeffs)))
     actual = flow if flow is not None else SlowFlow.from_system(
         ModalSystem.from_coefficients(coeffs))
     steady = pumped_standing_wave(ideal)
+    if steady is None and steady_guess is not None:
+        steady = refine_standing_wave(ideal, steady_guess)
     if steady is None:
         return PrecessionPrediction(coeffs.eta, math.nan, math.nan, math.nan, math.nan)
     vals, left = np.linalg.eig(ideal.jacobian(steady, 0.0).T)
@@ -157,8 +181,10 @@ def predict_precession(basis: ReducedBasis, coeffs: ModalCoefficients,
     amp = math.hypot(c, s)
     theta_star = (0.5 * math.atan2(-c, s)) % math.pi
     fitted = c * np.cos(2.0 * angles) + s * np.sin(2.0 * angles)
-    return PrecessionPrediction(coeffs.eta, amp, theta_star, float(
+    out = PrecessionPrediction(coeffs.eta, amp, theta_star, float(
         orbital_major(steady)), float(np.max(np.abs(drift - fitted))))
+    object.__setattr__(out, "_steady", steady)      # for the next guess (not a field)
+    return out
 
 
 def orbital_major(x: np.ndarray) -> float:

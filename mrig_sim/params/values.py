@@ -220,6 +220,9 @@ def load_yaml(path: str | Path, node_name: str = NODE_NAME) -> dict[str, object]
         if isinstance(section, Mapping) and isinstance(section.get("ros__parameters"), Mapping):
             values.update(flatten(section["ros__parameters"]))
             found = True
+    for name, value in values.items():
+        if isinstance(value, list):     # a YAML list: an array parameter's value (tuple)
+            values[name] = tuple(value)
     if not found:
         raise ParameterError(f"--config {path}: no '{node_name}: ros__parameters:' (or '/**') "
                              f"section")
