@@ -301,8 +301,9 @@ class GyroNode(RateSubscription, ParameterRules, Node):
                                            reason=f"recording.enabled: cannot open the bag: {exc}")
         self._target = new
         if self._recorder is not None:
-            self._recorder.write_parameter_event(now_ns, changed={p.name: p.value
-                                                                  for p in parameters})
+            self._recorder.write_parameter_event(now_ns, changed={
+                p.name: list(p.value) if hasattr(p.value, "__len__")
+                and not isinstance(p.value, str) else p.value for p in parameters})
         if old["recording.enabled"] and not new["recording.enabled"]:
             self._close_recording()
         if pending:

@@ -77,6 +77,8 @@ class ParameterRules:
                 continue
             if spec.kind == "float" and p.type_ != Parameter.Type.DOUBLE:
                 p = Parameter(p.name, value=float(value))
+            if spec.kind == "float_array" and p.type_ != Parameter.Type.DOUBLE_ARRAY:
+                p = Parameter(p.name, value=list(value))
             out.append(p)
         return out
 
