@@ -28,6 +28,7 @@ from rclpy.qos import (  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 from sensor_msgs.msg import Imu  # noqa: E402
 
+from mrig_sim.sensor.core import PHYSICS_NOISE_OFF  # noqa: E402
 from mrig_sim.node.harness import NodeProcess, Probe, RunningNode  # noqa: E402
 from mrig_sim.params import ALL_SPECS, defaults  # noqa: E402
 from mrig_sim.params.params_file import params_yaml  # noqa: E402
@@ -267,13 +268,13 @@ def test_two_namespaced_gyros_side_by_side(tmp_path):
 # ------------------------------------------------------------------- EKF example on a node bag
 
 def test_ekf_example_on_a_bag_recorded_by_the_node(tmp_path):
-    """examples/planar_ekf.py on a node bag (ideal disk, built-in steps profile): the heading
+    """examples/planar_ekf.py on a node bag (ideal noise-free disk, built-in steps profile): the heading
     error stays below the bound of test_nav_example.py (the same three terms; the node's
     jittered intervals are integrated exactly by both the node and the truth rule)."""
     import subprocess
     import sys
 
-    values = {"publish_rate": 50.0, "rate_input.source": "profile",
+    values = {**PHYSICS_NOISE_OFF, "publish_rate": 50.0, "rate_input.source": "profile",
               "rate_input.profile": "steps:0@0,0.6@0.5,-0.3@1.5", "recording.enabled": True,
               "recording.path": "node_bag"}
     with RunningNode(tmp_path, values, topics=("imu",)) as run:
