@@ -15,6 +15,7 @@ import pytest
 
 from mrig_sim.analysis import figures
 from mrig_sim.cli.main import main
+from mrig_sim.dynamics.limit_cycle import measure_precession
 from mrig_sim.dynamics.model import GyroModel
 from mrig_sim.dynamics.stepper import SlowFlowStepper
 from mrig_sim.params import ParameterSet
@@ -126,14 +127,14 @@ def test_frf_matches_simulated_steady_amplitude(quick_run):
 def test_measure_precession_ideal_and_locked():
     params = ParameterSet()
     ideal = GyroModel.from_parameters(params)
-    res = figures.measure_precession(ideal, 10.0, settle=0.2, half_turns=1, max_window=2.0)
+    res = measure_precession(ideal, 10.0, settle=0.2, half_turns=1, max_window=2.0)
     assert res["status"] == "ok" and res["half_turns"] == 1
     assert res["ratio"] == pytest.approx(1.0, abs=1e-9)       # ideal disk: exactly eta Omega
     assert res["window_s"] == pytest.approx(math.pi / abs(ideal.coefficients.eta * 10.0),
                                             rel=1e-6)
     defective = GyroModel.from_parameters(params.updated({"defects.density_amplitude": 3e-7}),
                                           basis=ideal.basis)
-    res = figures.measure_precession(defective, 2.0, settle=0.5, half_turns=1, max_window=3.0)
+    res = measure_precession(defective, 2.0, settle=0.5, half_turns=1, max_window=3.0)
     assert res["locked"] and res["half_turns"] == 0
     assert abs(res["rate"]) < 1e-3 * abs(defective.coefficients.eta * 2.0)
 

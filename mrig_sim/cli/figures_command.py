@@ -1,7 +1,7 @@
 """``mrig-sim figures``: the paper's Figs. 17, 18, 20-23 reproduced with our model.
 
 Registered by :func:`mrig_sim.cli.main.build_parser` (``register``); the work is done by
-:func:`mrig_sim.analysis.figures.make_figures` (imported lazily: matplotlib is only loaded
+:func:`mrig_sim.analysis.figures.registry.make_figures` (imported lazily: matplotlib is only loaded
 when the command runs).
 """
 

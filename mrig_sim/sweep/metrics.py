@@ -4,7 +4,7 @@
   (:meth:`ModalCoefficients.linear_frequencies`, as ``mrig-sim modes``).
 * ``lock_in_rate_rad_s`` -- analytic: the base rate [rad/s] below which the pattern locks,
   ``max|F(theta)| / |eta|`` of the first-order phase reduction of the defects on the pumped
-  ideal-disk limit cycle (:func:`mrig_sim.analysis.figures.phase_reduction_for`); NaN when the
+  ideal-disk limit cycle (:func:`mrig_sim.dynamics.limit_cycle.phase_reduction_for`); NaN when the
   ideal disk has no stable pumped state at these voltages.
 * ``drift_deg_h`` and ``scale_factor_error_ppm`` -- simulated, rate-table style: the
   protocol's profile is run as given (+) and mirrored (-, every rate negated) with
@@ -37,6 +37,7 @@ import numpy as np
 from scipy.optimize import nnls
 
 from mrig_sim.analysis.allan import allan_deviation
+from mrig_sim.dynamics.limit_cycle import phase_reduction_for
 from mrig_sim.dynamics.model import GyroModel
 from mrig_sim.resonator.reduction import ReducedBasis
 from mrig_sim.sensor.core import GyroCore
@@ -74,8 +75,6 @@ def mirrored(profile: RateProfile) -> RateProfile:
 
 def lock_in_rate(params: Mapping[str, object], basis: ReducedBasis) -> float:
     """Analytic lock-in rate [rad/s] (phase reduction); NaN without a stable pumped state."""
-    from mrig_sim.analysis.figures import phase_reduction_for  # noqa: PLC0415 (heavy module)
-
     red = phase_reduction_for(params, basis)
     return math.nan if red is None else float(red.lock_in_rate)
 
