@@ -35,7 +35,7 @@ def test_analysis_does_not_import_the_cli():
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[1] / "mrig_sim" / "analysis"
-    for path in root.glob("*.py"):
+    for path in root.rglob("*.py"):      # the figures package included
         tree = ast.parse(path.read_text())
         for node in ast.walk(tree):
             if isinstance(node, ast.ImportFrom):
