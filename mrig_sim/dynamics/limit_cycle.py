@@ -24,6 +24,7 @@ from mrig_sim.dynamics.orbital import (
 )
 from mrig_sim.dynamics.stepper import SlowFlowStepper
 from mrig_sim.params import ParameterSet
+from mrig_sim.resonator.reduction import ReducedBasis
 
 #: lock-in test of :func:`measure_precession`: every LOCK_CHECK_S seconds, the pattern counts as
 #: standing still when both its instantaneous rate and its mean rate since the previous check
@@ -138,7 +139,7 @@ def measure_precession(model: GyroModel, rate: float, state: np.ndarray | None =
     return out
 
 
-def phase_reduction_for(params: ParameterSet, basis) -> analytic.PhaseReduction | None:
+def phase_reduction_for(params: ParameterSet, basis: ReducedBasis | None) -> analytic.PhaseReduction | None:
     """Phase reduction (:func:`mrig_sim.dynamics.analytic.phase_reduction`) of the defects of
     ``params`` on the pumped ideal-disk limit-cycle family at the same voltages and detuning
     mode; ``None`` when the ideal disk has no stable steady state inside the gap there."""
@@ -156,10 +157,12 @@ def phase_reduction_for(params: ParameterSet, basis) -> analytic.PhaseReduction 
 
 
 def drift_amplitude(red: analytic.PhaseReduction | None) -> float:
+    """max|F(theta)| [rad/s] of a phase reduction (nan for ``None``)."""
     return float(np.max(np.abs(red.drift))) if red is not None else math.nan
 
 
-def pair_split_hz(params: ParameterSet, basis) -> float:
+def pair_split_hz(params: ParameterSet, basis: ReducedBasis | None) -> float:
+    """(omega2 - omega1) / 2pi [Hz] of the linearised working mode pair of ``params``."""
     f1, f2 = GyroModel.from_parameters(params, basis=basis).coefficients.linear_frequencies()
     return (f2 - f1) / (2.0 * math.pi)
 

@@ -1,7 +1,7 @@
 """The principal parametric tongue of the pumped ideal disk, from the closed form (4.12).
 
 Edges, centre and thresholds of the region where the rest state is unstable (docs/model.md
-s. 4 and 10), as functions of the DC voltage W [V], the AC voltage dW [V] and the pump
+s. 6 and 10), as functions of the DC voltage W [V], the AC voltage dW [V] and the pump
 detuning sigma1 [1] (pump frequency Lambda/2pi = (2 + sigma1) f [Hz]).  Built on
 :func:`mrig_sim.dynamics.analytic.tongue_margin` and
 :func:`~mrig_sim.dynamics.analytic.starting_ac_voltage`; no simulation.

@@ -7,6 +7,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -14,7 +15,12 @@ from mrig_sim.dynamics.model import GyroModel
 from mrig_sim.params import ParameterSet
 from mrig_sim.resonator.reduction import ModalCoefficients
 
-#: figure numbers this module reproduces
+if TYPE_CHECKING:
+    from types import ModuleType
+
+    from matplotlib.figure import Figure
+
+#: figure numbers ``mrig-sim figures`` reproduces
 FIGURES = (17, 18, 20, 21, 22, 23)
 NOTES_FILE = "figures.json"
 
@@ -152,6 +158,7 @@ class Context:
 
 
 def defect_label(p: ParameterSet) -> str:
+    """'d_rho = ..., d_E = ...' or 'ideal disk'."""
     parts = []
     if p["defects.density_amplitude"]:
         parts.append(f"d_rho = {p['defects.density_amplitude']:.3g}")
@@ -161,6 +168,7 @@ def defect_label(p: ParameterSet) -> str:
 
 
 def point_label(p: ParameterSet, coeffs: ModalCoefficients) -> str:
+    """W [V], dW [V], sigma1 and Q of an operating point, for titles."""
     mode = p["excitation.detuning_mode"]
     sigma = (f"sigma1 = {coeffs.detuning:.3e} (tongue centre)" if mode == "tongue_center"
              else f"sigma1 = {coeffs.detuning:.3e}")
@@ -168,7 +176,8 @@ def point_label(p: ParameterSet, coeffs: ModalCoefficients) -> str:
             f"{sigma}, Q = {p['resonator.quality_factor']:g}")
 
 
-def pyplot():
+def pyplot() -> ModuleType:
+    """matplotlib.pyplot on the Agg backend (imported on first use)."""
     import matplotlib  # noqa: PLC0415 - keep the CLI start-up light
 
     matplotlib.use("Agg")
@@ -178,23 +187,28 @@ def pyplot():
 
 
 def mhz(hz: np.ndarray | float) -> np.ndarray:
+    """[Hz] -> [MHz]."""
     return np.asarray(hz, dtype=float) / 1e6
 
 
-def footer(fig, text: str) -> None:
+def footer(fig: Figure, text: str) -> None:
+    """A small grey note at the bottom left of ``fig``."""
     fig.text(0.01, 0.005, text, fontsize=7, ha="left", va="bottom", color="0.3", wrap=True)
 
 
-def save_figure(fig, path: Path) -> None:
+def save_figure(fig: Figure, path: Path) -> None:
+    """Write ``fig`` as a PNG (110 dpi) and close it."""
     fig.savefig(path, dpi=110)
     pyplot().close(fig)
 
 
 def rates(points: list[dict]) -> np.ndarray:
+    """The measured mean rates [rad/s] of sweep points."""
     return np.array([p["rate"] for p in points])
 
 
 def point_notes(points: list[dict], key: str | None = None) -> list[dict]:
+    """The figures.json rows of sweep points (rates [rad/s], windows [s]), plus ``key``."""
     keep = ("omega_rad_s", "rate", "eta_rate", "ratio", "eq47", "half_turns", "window_s",
             "locked", "status", "r_mean", "rq_mean", "q_abs_max")
     out = []
@@ -207,6 +221,7 @@ def point_notes(points: list[dict], key: str | None = None) -> list[dict]:
 
 
 def window_text(points: list[dict]) -> str:
+    """Footer text: measuring windows [s] and half-turn counts of the oscillating points."""
     w = [p["window_s"] for p in points if p["status"] == "ok"]
     n = [p["half_turns"] for p in points if p["status"] == "ok"]
     if not w:
