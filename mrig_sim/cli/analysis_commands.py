@@ -21,9 +21,12 @@ from . import commands
 #: the main job's rate profile: steps through zero and both signs over 20 s
 DEMO_PROFILE = "steps:0@0,0.5@2,-0.5@5,1@8,-1@11,2@14,0@17"
 DEMO_DURATION = 20.0
-#: a slightly imperfect disk so that the analysis has drift to show (split ~2 mHz)
+#: a slightly imperfect disk so that the analysis has drift to show (split ~2 mHz); the
+#: thermomechanical and readout noise are off because compare's statistical rule has an
+#: allowance only for the datasheet white rate noise (noise.angle_random_walk) so far
 DEMO_SETTINGS = ("defects.density_amplitude=1e-9", "defects.density_angle=0.3",
-                 "noise.angle_random_walk=2.9e-6", "seed=1")
+                 "noise.angle_random_walk=2.9e-6", "noise.thermomechanical=false",
+                 "noise.readout=false", "seed=1")
 
 
 # -- simulate --out ----------------------------------------------------------------------------
