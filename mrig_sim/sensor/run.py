@@ -29,6 +29,7 @@ from mrig_sim.dynamics.budget import (
 from mrig_sim.dynamics.model import GyroModel
 from mrig_sim.dynamics.noise import fast_force_covariance, integrate_fast_with_noise
 from mrig_sim.params import ParameterSet
+from mrig_sim.params.schema import SPECS_BY_NAME
 from mrig_sim.dynamics.orbital import rim_amplitude, whole_turn_mean_rate
 from mrig_sim.resonator.reduction import ReducedBasis
 
@@ -184,6 +185,10 @@ def _simulate_core(params: Mapping[str, object], profile: RateProfile, duration:
     from .core import GyroCore  # noqa: PLC0415
 
     pset = params if isinstance(params, ParameterSet) else ParameterSet(params)
+    lo, hi = SPECS_BY_NAME["publish_rate"].low, SPECS_BY_NAME["publish_rate"].high
+    if not lo <= output_rate <= hi:
+        raise ValueError(f"--output-rate: {output_rate:g} Hz is out of range for the averaged "
+                         f"model; expected [{lo:g}, {hi:g}] Hz (the node's publish_rate range)")
     pset = pset.updated({"publish_rate": float(output_rate), "rate_input.source": "profile",
                          "rate_input.profile": profile.spec})
     core = GyroCore(pset, model=GyroModel.from_parameters(pset, basis=basis))
