@@ -71,8 +71,8 @@ def _cli(tmp_path, tree, capsys):
     (_with(runs=2.5), "runs: expected an integer"),
     (_with(parameters__geometry_DOT_gap=-1.0), "parameters.geometry.gap: -1.0 is out of range"),
     (_with(parameters__seed=4), "parameters.seed: set per run from the SPEC's seed"),
-    (_with(protocol__balance=True), "protocol.balance: true needs electronic balancing"),
-    (_with(protocol__control_mode="whole_angle"), "control_mode: whole_angle needs electronic"),
+    (_with(protocol__balance=True), "protocol.balance: true is not wired into sweeps yet"),
+    (_with(protocol__control_mode="whole_angle"), "control_mode: whole_angle is not wired"),
     (_with(protocol__rate_profile="wobble:1"), "protocol.rate_profile: rate profile 'wobble:1'"),
     (_with(metrics=["split_hz", "bogus"]), "metrics: unknown metric 'bogus'"),
     (_with(limits={"drift_deg_h": [-1, 1]}), "limits.drift_deg_h: the metric is not in"),
@@ -113,7 +113,7 @@ def test_every_schema_parameter_can_be_varied():
     """Names come from the schema at run time: every core parameter (also ones added to the
     schema later) is accepted with a distribution of its type; 'seed' is reserved."""
     for spec in param_schema.SPECS:
-        if spec.name == "seed":
+        if spec.name == "seed" or spec.kind not in ("float", "int", "str", "bool"):
             continue
         dist = ({"dist": "uniform", "low": 0.1, "high": 0.2} if spec.kind == "float"
                 else {"dist": "choice", "values": [spec.default]})

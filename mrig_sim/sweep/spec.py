@@ -53,10 +53,12 @@ TOP_KEYS = ("runs", "seed", "parameters", "vary", "protocol", "metrics", "limits
 PROTOCOL_KEYS = ("rate_profile", "duration", "balance", "trim_error_v", "control_mode",
                  "static_duration", "output_rate")
 CONTROL_MODES = ("open_loop", "whole_angle")
-#: why balance / whole-angle control are refused (they need issue #9)
-NEEDS_ELECTRONICS = ("needs electronic balancing and whole-angle control (electronics issue "
-                     "#9), which this version does not have; use balance: false, "
-                     "control_mode: open_loop")
+#: why balance / whole-angle control are refused (not wired into sweeps yet)
+NEEDS_ELECTRONICS = ("is not wired into sweeps yet (electronics issue #9: 'mrig-sim balance' "
+                     "trims one disk; a sweep cannot call it per run in this version); use "
+                     "balance: false, control_mode: open_loop")
+#: parameter kinds a distribution can sample (array parameters are set under 'parameters')
+SAMPLED_KINDS = ("float", "int", "str", "bool")
 
 
 @dataclass(frozen=True)
@@ -183,6 +185,9 @@ def parse_spec(tree: object) -> SweepSpec:
     vary = []
     for name, dist_tree in vary_tree.items():
         spec = _known_parameter(name, "vary")
+        if spec.kind not in SAMPLED_KINDS:
+            raise SweepSpecError(f"vary.{name}: a {spec.kind} parameter cannot be sampled in "
+                                 f"this version; set it under 'parameters'")
         vary.append((name, parse_distribution(f"vary.{name}", spec, dist_tree)))
 
     protocol = _parse_protocol(tree.get("protocol") or {})
