@@ -13,6 +13,7 @@ import time
 
 import numpy as np
 
+from mrig_sim.sensor.core import PHYSICS_NOISE_OFF
 from mrig_sim.dynamics.model import GyroModel
 from mrig_sim.params import ParameterSet
 from mrig_sim.sensor.core import GyroCore
@@ -55,11 +56,13 @@ def realtime_factor() -> None:
 
 def averaged_vs_full() -> None:
     rate, duration = 10.0, 2e-3
-    params = ParameterSet({"initial.amplitude": 0.5})
+    # noise off: the comparison is of the deterministic precession; 5 kHz output (the averaged
+    # model's output rate is the node's publish_rate, at most 5 kHz): 10 samples over 2 ms
+    params = ParameterSet({**PHYSICS_NOISE_OFF, "initial.amplitude": 0.5})
     out = {}
     for model in ("averaged", "full"):
         t0 = time.perf_counter()
-        res = simulate(params, parse_profile(f"constant:{rate}"), duration, 20000.0, model)
+        res = simulate(params, parse_profile(f"constant:{rate}"), duration, 5000.0, model)
         wall = time.perf_counter() - t0
         slope = np.polyfit(res.time, res.modal_angle, 1)[0]
         err = abs(slope / (res.model.coefficients.eta * rate) - 1.0)

@@ -185,7 +185,7 @@ def _simulate_core(params: Mapping[str, object], profile: RateProfile, duration:
     from .core import GyroCore  # noqa: PLC0415
 
     pset = params if isinstance(params, ParameterSet) else ParameterSet(params)
-    lo, hi = SPECS_BY_NAME["publish_rate"].low, SPECS_BY_NAME["publish_rate"].high
+    lo, hi = SPECS_BY_NAME["publish_rate"].minimum, SPECS_BY_NAME["publish_rate"].maximum
     if not lo <= output_rate <= hi:
         raise ValueError(f"--output-rate: {output_rate:g} Hz is out of range for the averaged "
                          f"model; expected [{lo:g}, {hi:g}] Hz (the node's publish_rate range)")
