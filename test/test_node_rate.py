@@ -107,8 +107,11 @@ def test_constant_rate_gives_yaw_within_model_drift(tmp_path, defect):
     assert dyaw > 0.8                                         # +z rotation -> positive yaw
     assert abs(dyaw - expected) <= tol, (dyaw, expected, tol, d_int)
     if defect == 0.0:
-        # the publisher's window is 2 s plus at most one 10 ms publish period
-        assert abs(dyaw - 1.0) <= 0.5 * (0.012 + LATENCY_SPREAD)
+        # the ideal disk turns by the true rotation: 0.5 rad/s over the publisher's window
+        # [t_on, t_off) as it really was (2 s plus one 10 ms publish period, or more when this
+        # test process was descheduled in its publish loop: a 2.16 s window was seen in CI)
+        assert abs(dyaw - 0.5 * (t_off - t_on)) <= 0.5 * (0.012 + LATENCY_SPREAD)
+        assert t_off - t_on >= 2.0
     else:
         assert d_int < -4 * tol                               # the drift is real and counted
     dneg, expected_neg, tol_neg, _ = yaw_change(t_neg, t_neg_off, -0.5, 0.15)
