@@ -158,3 +158,44 @@ def test_killed_worker_leaves_complete_results_without_duplicates(tmp_path, clus
     assert table.equals(expected)
     assert sorted(p.name for p in (out / "chunks").glob("*")) == [
         f"chunk_{k:06d}.parquet" for k in range(14)]   # no stray temporary files
+
+
+#: balanced as-fabricated disks with a +-10 mV trim error: ~0.3 s per run (the balance)
+BALANCED = {
+    "runs": 5, "seed": 9,
+    "vary": {"defects.density_amplitude": {"dist": "lognormal", "mean": -10.4, "sigma": 0.5},
+             "defects.density_angle": {"dist": "uniform", "low": 0.0, "high": 6.283185307},
+             "defects.gap_amplitude": {"dist": "lognormal", "mean": -10.4, "sigma": 0.5},
+             "defects.gap_angle": {"dist": "uniform", "low": 0.0, "high": 6.283185307}},
+    "protocol": {"balance": True, "trim_error_v": 0.01},
+    "metrics": ["split_hz", "lock_in_rate_rad_s", "status"],
+    "limits": {"lock_in_rate_rad_s": [0.0, 0.01]},
+}
+
+
+def test_balanced_sweep_with_trim_error_does_not_depend_on_workers_or_chunks(tmp_path, capsys,
+                                                                            cluster):
+    """The trims (and their random error, drawn from each run's own SeedSequence child) are
+    per run: the Parquet file is byte-identical for 1 and 2 workers and chunk sizes 2 and 3,
+    and equal to the rows computed in this process."""
+    lc, _ = cluster
+    spec = parse_spec(BALANCED)
+    expected = run_chunk(spec, 0, spec.runs)
+    spec_path = _spec_file(tmp_path, BALANCED)
+    outs = []
+    for workers, chunk in ((1, 2), (2, 3)):
+        out = tmp_path / f"w{workers}_k{chunk}"
+        assert main(["sweep", str(spec_path), "--out", str(out), "--workers", str(workers),
+                     "--chunk-size", str(chunk), "--quiet"]) == 0
+        outs.append(out)
+    out = tmp_path / "external_k1"              # the module's 2-worker cluster, chunks of 1
+    run_sweep(spec, out, scheduler=lc.scheduler_address, chunk_size=1, quiet=True)
+    outs.append(out)
+    capsys.readouterr()
+    first = pq.read_table(outs[0] / "results.parquet")
+    assert first.equals(expected)
+    assert set(first.column_names) >= {"trim_voltage_0", "trim_voltage_3", "split_after_hz",
+                                       "drift_amplitude_after_rad_s"}
+    assert first.column("status").to_pylist() == ["ok"] * spec.runs
+    for out in outs[1:]:
+        assert (out / "results.parquet").read_bytes() == (outs[0] / "results.parquet").read_bytes()

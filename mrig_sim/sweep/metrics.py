@@ -3,9 +3,9 @@
 * ``split_hz`` -- analytic: ``(f2 - f1)`` [Hz] of the linearised defect-split mode pair
   (:meth:`ModalCoefficients.linear_frequencies`, as ``mrig-sim modes``).
 * ``lock_in_rate_rad_s`` -- analytic: the base rate [rad/s] below which the pattern locks,
-  ``max|F(theta)| / |eta|`` of the first-order phase reduction of the defects on the pumped
-  ideal-disk limit cycle (:func:`mrig_sim.dynamics.limit_cycle.phase_reduction_for`); NaN when the
-  ideal disk has no stable pumped state at these voltages.
+  ``max|F(theta)| / |eta|`` of the first-order phase reduction of the defects (and trims) on
+  the pumped ideal-disk limit cycle (:func:`lock_in_rate`); NaN when the ideal disk has no
+  stable pumped state at these voltages.
 * ``drift_deg_h`` and ``scale_factor_error_ppm`` -- simulated, rate-table style: the
   protocol's profile is run as given (+) and mirrored (-, every rate negated) with
   :func:`mrig_sim.sensor.run.simulate`; on the settled second half of the last constant-rate
@@ -37,8 +37,11 @@ import numpy as np
 from scipy.optimize import nnls
 
 from mrig_sim.analysis.allan import allan_deviation
-from mrig_sim.dynamics.limit_cycle import phase_reduction_for
+from mrig_sim.dynamics.analytic import phase_reduction
 from mrig_sim.dynamics.model import GyroModel
+from mrig_sim.dynamics.precession import ideal_coefficients, pumped_standing_wave
+from mrig_sim.dynamics.slow_flow import SlowFlow
+from mrig_sim.dynamics.system import ModalSystem
 from mrig_sim.resonator.reduction import ReducedBasis
 from mrig_sim.sensor.core import GyroCore
 from mrig_sim.sensor.profiles import RateProfile, parse_profile
@@ -51,7 +54,8 @@ DEG_PER_H_PER_RAD_S = 180.0 / math.pi * 3600.0
 #: (rad/s^0.5) -> (deg/h^0.5): sqrt(h) = 60 sqrt(s)
 DEG_RT_H_PER_RAD_RT_S = 180.0 / math.pi * 60.0
 #: status ranking: the worst of a run's segments is the run's status
-STATUS_RANK = {"ok": 0, "decayed": 1, "contact": 2, "error": 3, "invalid": 4}
+STATUS_RANK = {"ok": 0, "decayed": 1, "contact": 2, "balance_failed": 3, "error": 4,
+               "invalid": 5}
 
 
 @dataclass
@@ -63,7 +67,7 @@ class Measurement:
     message: str = ""
 
     def worsen(self, status: str, message: str) -> None:
-        if STATUS_RANK.get(status, 3) > STATUS_RANK.get(self.status, 3):
+        if STATUS_RANK.get(status, 4) > STATUS_RANK.get(self.status, 4):
             self.status, self.message = status, message
 
 
@@ -73,10 +77,23 @@ def mirrored(profile: RateProfile) -> RateProfile:
                    amplitude=-profile.amplitude, offset=-profile.offset)
 
 
-def lock_in_rate(params: Mapping[str, object], basis: ReducedBasis) -> float:
-    """Analytic lock-in rate [rad/s] (phase reduction); NaN without a stable pumped state."""
-    red = phase_reduction_for(params, basis)
-    return math.nan if red is None else float(red.lock_in_rate)
+def lock_in_rate(model: GyroModel) -> float:
+    """Analytic lock-in rate ``max|F(theta)| / |eta|`` [rad/s]; NaN without a stable pumped
+    state.  F is the first-order phase reduction (:func:`mrig_sim.dynamics.analytic.
+    phase_reduction`, 64 angles) of everything that breaks the rotation symmetry -- density,
+    stiffness, gap, damping mismatch and the anisotropic part of the trims -- on the pumped
+    standing waves of the ideal disk at the same voltages, Q and pump frequency
+    (:func:`~mrig_sim.dynamics.precession.ideal_coefficients`, as ``mrig-sim balance``).  So
+    after balancing it keeps the 4 theta / 6 theta harmonics the trims leave (docs/model.md
+    7.3); the second-order residue of two large cancelling perturbations is not in it."""
+    c = model.coefficients
+    ideal = SlowFlow.from_system(ModalSystem.from_coefficients(ideal_coefficients(model.basis,
+                                                                                   c)))
+    steady = pumped_standing_wave(ideal)
+    if steady is None:
+        return math.nan
+    red = phase_reduction(ideal, model.flow, steady)
+    return float(np.max(np.abs(red.drift)) / abs(red.eta))
 
 
 def _output_rate(params: Mapping[str, object], profile: RateProfile, protocol: Protocol,
@@ -154,7 +171,7 @@ def measure(params: Mapping[str, object], protocol: Protocol, metrics: tuple[str
         f1, f2 = model.coefficients.linear_frequencies()
         m.values["split_hz"] = abs(f2 - f1) / (2.0 * math.pi)
     if "lock_in_rate_rad_s" in metrics:
-        m.values["lock_in_rate_rad_s"] = lock_in_rate(params, model.basis)
+        m.values["lock_in_rate_rad_s"] = lock_in_rate(model)
     if "drift_deg_h" in metrics or "scale_factor_error_ppm" in metrics:
         drift, sf = _drift_and_scale_factor(params, protocol, model.basis, m)
         m.values["drift_deg_h"], m.values["scale_factor_error_ppm"] = drift, sf

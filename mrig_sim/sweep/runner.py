@@ -23,8 +23,9 @@ from mrig_sim.params import schema as param_schema
 from mrig_sim.resonator.parameters import ResonatorConfig
 from mrig_sim.resonator.reduction import ReducedBasis, reduce_structure
 
-from .metrics import measure
-from .sampling import sample_run
+from .balancing import BALANCE_COLUMNS, balance_run
+from .metrics import STATUS_RANK, measure
+from .sampling import sample_run, trim_error
 from .spec import NUMERIC_METRICS, SweepSpec
 
 #: ``runner(spec, start, stop)`` -> the rows of runs start..stop-1 (see the module docstring)
@@ -43,6 +44,8 @@ def table_schema(spec: SweepSpec) -> pa.Schema:
     fields = [pa.field("run", pa.int64()), pa.field("seed", pa.int64())]
     fields += [pa.field(n, _ARROW_TYPES[specs[n].kind]) for n in spec.varied_names]
     fields += [pa.field(m, pa.float64()) for m in spec.metrics if m in NUMERIC_METRICS]
+    if spec.protocol.balance:
+        fields += [pa.field(c, pa.float64()) for c in BALANCE_COLUMNS]
     fields += [pa.field("status", pa.string()), pa.field("message", pa.string()),
                pa.field("pass", pa.bool_())]
     return pa.schema(fields)
@@ -75,31 +78,49 @@ def passes(spec: SweepSpec, status: str, values: dict[str, float]) -> bool:
     return True
 
 
+def _error_message(exc: Exception) -> str:
+    frame = traceback.extract_tb(exc.__traceback__)[-1]
+    return (f"{type(exc).__name__}: {exc} (at {Path(frame.filename).name}:"
+            f"{frame.lineno})").replace("\n", " ")
+
+
 def run_one(spec: SweepSpec, run: int) -> dict[str, object]:
-    """The row of run ``run``: sampled values, metrics, status, message, pass."""
+    """The row of run ``run``: sampled values, metrics, balance columns, status, message, pass.
+
+    With ``protocol.balance`` the disk is balanced first (:mod:`mrig_sim.sweep.balancing`)
+    and measured with the applied trims; a failed balance is the run's status.
+    """
     sampled, noise_seed = sample_run(spec.seed, run, spec.vary)
     row: dict[str, object] = {"run": run, "seed": noise_seed, **sampled}
     numeric = [m for m in spec.metrics if m in NUMERIC_METRICS]
     values = dict.fromkeys(numeric, math.nan)
+    extra = dict.fromkeys(BALANCE_COLUMNS, math.nan) if spec.protocol.balance else {}
+    status, message = "ok", ""
     try:
-        params = ParameterSet({**spec.base, **sampled, "seed": noise_seed})
+        params = ParameterSet({**spec.base, **sampled, **spec.protocol.parameter_overrides(),
+                               "seed": noise_seed})
     except ParameterError as exc:
         status, message = "invalid", str(exc)
     else:
         try:
-            m = measure(params, spec.protocol, spec.metrics, _basis_for(params))
+            basis = _basis_for(params)
+            if spec.protocol.balance:
+                outcome = balance_run(params, basis, trim_error(spec.seed, run,
+                                                                spec.protocol.trim_error_v))
+                params, status, message = outcome.params, outcome.status, outcome.message
+                extra.update(outcome.columns)
+            m = measure(params, spec.protocol, spec.metrics, basis)
         except Exception as exc:         # noqa: BLE001 -- one bad run must not stop a sweep
-            status = "error"
-            frame = traceback.extract_tb(exc.__traceback__)[-1]
-            message = (f"{type(exc).__name__}: {exc} (at {Path(frame.filename).name}:"
-                       f"{frame.lineno})").replace("\n", " ")
+            status, message = "error", _error_message(exc)
         else:
-            status, message = m.status, m.message
+            if STATUS_RANK.get(m.status, 3) > STATUS_RANK.get(status, 3):
+                status, message = m.status, m.message
             values.update({k: v for k, v in m.values.items() if k in values})
     for k, v in values.items():
         if not math.isfinite(v):
             values[k] = math.nan            # never inf in the results
     row.update(values)
+    row.update({k: (float(v) if math.isfinite(v) else math.nan) for k, v in extra.items()})
     row.update(status=status, message=message, **{"pass": passes(spec, status, values)})
     return row
 

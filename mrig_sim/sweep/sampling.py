@@ -3,8 +3,11 @@
 Every run ``i`` of a sweep with root seed ``s`` owns ``SeedSequence(s, spawn_key=(i,))``,
 which is exactly ``SeedSequence(s).spawn(runs)[i]`` (numpy's spawning).  That child is split
 again into two streams: one draws the sampled parameters (in the SPEC's ``vary`` order), the
-other gives the integer noise seed of the run (the ``seed`` parameter of the core).  A run's
-numbers therefore depend only on ``(s, i)``: never on chunking, worker count or order.
+other gives the integer noise seed of the run (the ``seed`` parameter of the core).  A third
+child, ``SeedSequence(s, spawn_key=(i, 2))`` (the next spawn of the run's child: adding it left
+the first two, and so every earlier result, unchanged), draws the per-group trim error of a
+balanced run (``protocol.trim_error_v``).  A run's numbers therefore depend only on ``(s, i)``:
+never on chunking, worker count or order.
 """
 
 from __future__ import annotations
@@ -131,3 +134,19 @@ def sample_run(root_seed: int, run: int,
     values = {name: dist.sample(rng) for name, dist in vary}
     noise_seed = int(noise.generate_state(1, dtype=np.uint32)[0]) & MAX_NOISE_SEED
     return values, noise_seed
+
+
+#: the spawn index (under the run's SeedSequence) of the trim-error stream
+TRIM_ERROR_STREAM = 2
+
+
+def trim_error(root_seed: int, run: int, half_width_v: float) -> tuple[float, float, float, float]:
+    """Per-group trim error [V] of run ``run``: four independent draws from U[-X, X], X =
+    ``half_width_v`` (a DAC of finite resolution or a drifting reference: bounded, every
+    value in the band equally likely); zeros when X = 0.  Drawn from the run's own third
+    SeedSequence child, so it does not depend on chunking or workers either."""
+    if half_width_v == 0.0:
+        return (0.0, 0.0, 0.0, 0.0)
+    seq = np.random.SeedSequence(root_seed, spawn_key=(run, TRIM_ERROR_STREAM))
+    e = np.random.default_rng(seq).uniform(-half_width_v, half_width_v, size=4)
+    return (float(e[0]), float(e[1]), float(e[2]), float(e[3]))

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import yaml
 
-from mrig_sim.params import ParameterError, ParameterSet
+from mrig_sim.params import ParameterError, ParameterSet, validate_value
 from mrig_sim.params import schema as param_schema
 from mrig_sim.sensor.errors import ProfileError
 from mrig_sim.sensor.profiles import parse_profile
@@ -53,10 +53,11 @@ TOP_KEYS = ("runs", "seed", "parameters", "vary", "protocol", "metrics", "limits
 PROTOCOL_KEYS = ("rate_profile", "duration", "balance", "trim_error_v", "control_mode",
                  "static_duration", "output_rate")
 CONTROL_MODES = ("open_loop", "whole_angle")
-#: why balance / whole-angle control are refused (not wired into sweeps yet)
-NEEDS_ELECTRONICS = ("is not wired into sweeps yet (electronics issue #9: 'mrig-sim balance' "
-                     "trims one disk; a sweep cannot call it per run in this version); use "
-                     "balance: false, control_mode: open_loop")
+#: the schema parameter protocol.control_mode maps onto (added by the control branch; looked
+#: up in the schema when a SPEC is parsed and when a run starts)
+CONTROL_PARAMETER = "control.mode"
+#: largest protocol.trim_error_v [V]: the trims themselves are a few V at 1e-4 defects
+MAX_TRIM_ERROR_V = 10.0
 #: parameter kinds a distribution can sample (array parameters are set under 'parameters')
 SAMPLED_KINDS = ("float", "int", "str", "bool")
 
@@ -68,10 +69,17 @@ class Protocol:
     rate_profile: str = "constant:1"
     duration: float = 2.0
     balance: bool = False
-    trim_error_v: float = 0.0
+    trim_error_v: float = 0.0           # half-width [V] of the uniform per-group trim error
     control_mode: str = "open_loop"
     static_duration: float = 2.0
     output_rate: float = 200.0
+
+    def parameter_overrides(self) -> dict[str, object]:
+        """Parameters the protocol sets on every run: ``control.mode`` = control_mode when the
+        schema has that parameter (looked up at run time), else nothing (open loop)."""
+        if CONTROL_PARAMETER in param_schema.SPECS_BY_NAME:
+            return {CONTROL_PARAMETER: self.control_mode}
+        return {}
 
 
 @dataclass(frozen=True)
@@ -153,6 +161,9 @@ def _known_parameter(name: object, where: str) -> param_schema.ParameterSpec:
     if name not in core:
         raise SweepSpecError(f"{where}.{name}: a ROS-node-only parameter; it does not change a "
                              f"batch run")
+    if name == CONTROL_PARAMETER:
+        raise SweepSpecError(f"{where}.{name}: set by protocol.control_mode in a sweep; use "
+                             f"protocol.control_mode")
     return specs[name]
 
 
@@ -217,25 +228,44 @@ def _parse_protocol(tree: object) -> Protocol:
     balance = tree.get("balance", d.balance)
     if not isinstance(balance, bool):
         raise SweepSpecError(f"protocol.balance: expected true or false, got {balance!r}")
-    if balance:
-        raise SweepSpecError(f"protocol.balance: true {NEEDS_ELECTRONICS}")
-    if "trim_error_v" in tree:
-        raise SweepSpecError("protocol.trim_error_v: only meaningful with balance: true, "
-                             f"which {NEEDS_ELECTRONICS}")
+    trim_error = tree.get("trim_error_v", d.trim_error_v)
+    if isinstance(trim_error, bool) or not isinstance(trim_error, (int, float)) or not (
+            math.isfinite(trim_error) and 0.0 <= trim_error <= MAX_TRIM_ERROR_V):
+        raise SweepSpecError(f"protocol.trim_error_v: expected a number of volts in [0, "
+                             f"{MAX_TRIM_ERROR_V:g}] (half-width of the uniform per-group trim "
+                             f"error), got {trim_error!r}")
+    if "trim_error_v" in tree and not balance:
+        raise SweepSpecError("protocol.trim_error_v: only meaningful with balance: true (it is "
+                             "the error of the balanced trims)")
     mode = tree.get("control_mode", d.control_mode)
     if mode not in CONTROL_MODES:
         raise SweepSpecError(f"protocol.control_mode: {mode!r} is not allowed; expected one of "
                              + ", ".join(CONTROL_MODES))
-    if mode == "whole_angle":
-        raise SweepSpecError(f"protocol.control_mode: whole_angle {NEEDS_ELECTRONICS}")
+    check_control_mode(str(mode))
     static = tree.get("static_duration", d.static_duration)
     static = _positive(static, "protocol.static_duration", "seconds")
     rate = _positive(tree.get("output_rate", d.output_rate), "protocol.output_rate", "Hz")
     if static * rate < 40:
         raise SweepSpecError(f"protocol.static_duration: {static:g} s at output_rate {rate:g} Hz "
                              f"gives {static * rate:.0f} samples; the ARW estimate needs >= 40")
-    return Protocol(rate_profile=profile, duration=duration, balance=False,
-                    control_mode=str(mode), static_duration=static, output_rate=rate)
+    return Protocol(rate_profile=profile, duration=duration, balance=balance,
+                    trim_error_v=float(trim_error), control_mode=str(mode),
+                    static_duration=static, output_rate=rate)
+
+
+def check_control_mode(mode: str) -> None:
+    """Refuse a control mode the schema cannot express (looked up now, not at import)."""
+    spec = param_schema.SPECS_BY_NAME.get(CONTROL_PARAMETER)
+    if spec is None:
+        if mode != "open_loop":
+            raise SweepSpecError(f"protocol.control_mode: {mode} needs the {CONTROL_PARAMETER} "
+                                 f"parameter, which this version's schema does not have; use "
+                                 f"control_mode: open_loop")
+        return
+    try:
+        validate_value(spec, mode)
+    except ParameterError as exc:
+        raise SweepSpecError(f"protocol.control_mode: {exc}") from None
 
 
 def _parse_metrics(value: object) -> tuple[str, ...]:
