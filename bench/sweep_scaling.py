@@ -17,6 +17,13 @@ files, idle tails).  Dask's task stream splits it: ``gaps`` = worker idle time b
 consecutive tasks on the same worker (the scheduler's round trip: result to the client, next
 task to the worker) and ``tail`` = workers idle at the start and the end because the chunks do
 not divide evenly.  Prints numbers and ratios only; no pass/fail.
+
+Balance-on per-run cost (``protocol.balance: true``, in-process): as-fabricated disks
+(density and gap harmonics, log-normal 1e-5 .. 1e-4, random angles), the ``full`` metrics
+without the ARW segment, with and without balancing; the balance alone (the sweep's
+drift-only Newton, :func:`mrig_sim.sweep.balancing.balance_run`) and the whole
+``mrig-sim balance`` answer (:func:`mrig_sim.dynamics.balance.balance`, which also solves the
+split-null trims) on the same disks.  ``--balance-only`` prints just that part.
 """
 
 from __future__ import annotations
@@ -72,10 +79,69 @@ def split_idle(records: list[dict], workers: int) -> tuple[float, float]:
     return gaps / span, tail / span
 
 
+#: as-fabricated disks of the README's balanced yield study (docs/sweep/yield_balance_*.yaml)
+AS_FABRICATED = {
+    "seed": 3, "parameters": {"noise.angle_random_walk": 2.9e-6},
+    "vary": {f"defects.{kind}_{what}": dist for kind in ("density", "stiffness", "gap")
+             for what, dist in (("amplitude", {"dist": "lognormal", "mean": -10.36,
+                                               "sigma": 0.59}),
+                                ("angle", {"dist": "uniform", "low": 0.0, "high": 6.283185307}))},
+    "protocol": {"rate_profile": "constant:1", "duration": 2.0},
+    "metrics": ["split_hz", "lock_in_rate_rad_s", "drift_deg_h", "scale_factor_error_ppm",
+                "status"],
+}
+
+
+def balance_cost(runs: int) -> None:
+    """Per-run cost [ms] with and without protocol.balance, and of the balance alone."""
+    from mrig_sim.dynamics.balance import balance  # noqa: PLC0415
+    from mrig_sim.params import ParameterSet  # noqa: PLC0415
+    from mrig_sim.resonator.parameters import ResonatorConfig  # noqa: PLC0415
+    from mrig_sim.sweep.balancing import balance_run  # noqa: PLC0415
+    from mrig_sim.sweep.runner import _basis_for  # noqa: PLC0415
+    from mrig_sim.sweep.sampling import sample_run  # noqa: PLC0415
+
+    cost = {}
+    for name, bal in (("unbalanced", False), ("balanced", True)):
+        tree = {**AS_FABRICATED, "runs": runs,
+                "protocol": {**AS_FABRICATED["protocol"], "balance": bal}}
+        spec = parse_spec(tree)
+        run_chunk(spec, 0, 1)                      # imports, numba, Ritz reduction cache
+        t0 = time.perf_counter()
+        run_chunk(spec, 0, runs)
+        cost[name] = (time.perf_counter() - t0) / runs
+    spec = parse_spec({**AS_FABRICATED, "runs": runs})
+    params = [ParameterSet({**spec.base, **sample_run(spec.seed, i, spec.vary)[0]})
+              for i in range(runs)]
+    basis = _basis_for(params[0])
+    t0 = time.perf_counter()
+    for p in params:
+        balance_run(p, basis, (0.0, 0.0, 0.0, 0.0))
+    cost["balance alone"] = (time.perf_counter() - t0) / runs
+    t0 = time.perf_counter()
+    for p in params:
+        balance(basis, ResonatorConfig.from_parameters(p))
+    cost["mrig-sim balance"] = (time.perf_counter() - t0) / runs
+    print(f"balance-on per-run cost, {runs} as-fabricated disks in-process (load average "
+          f"{os.getloadavg()[0]:.1f}):")
+    for name, c in cost.items():
+        print(f"  {name:17s}: {c * 1e3:7.1f} ms per run")
+    print(f"  balancing adds {(cost['balanced'] - cost['unbalanced']) * 1e3:.0f} ms = "
+          f"{cost['balanced'] / cost['unbalanced']:.2f}x the unbalanced run; the balance is "
+          f"{100 * cost['balance alone'] / cost['balanced']:.0f} % of a balanced run; the "
+          f"sweep's drift-only Newton takes {cost['balance alone'] / cost['mrig-sim balance']:.2f}x "
+          f"the time of mrig-sim balance's two Newtons")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer runs (noisier)")
+    ap.add_argument("--balance-only", action="store_true",
+                    help="only the balance-on per-run cost (no cluster)")
     args = ap.parse_args()
+    balance_cost(8 if args.quick else 24)
+    if args.balance_only:
+        return
     runs = {"full": 16 if args.quick else 48, "analytic": 128 if args.quick else 384}
     chunks = (1, 4, DEFAULT_CHUNK_SIZE)
     print(f"sweep_scaling: chunk sizes {chunks} (default {DEFAULT_CHUNK_SIZE}), workers 1, 2; "

@@ -17,7 +17,9 @@ DESCRIPTION = (
 EPILOG = (
     "SPEC keys: runs, seed, parameters {NAME: VALUE}, vary {NAME: {dist: normal|uniform|"
     "lognormal|choice, ...}}, protocol {rate_profile, duration, static_duration, output_rate, "
-    "balance: false, control_mode: open_loop}, metrics [" + ", ".join(METRICS) + "], limits "
+    "balance: true|false, trim_error_v: VOLTS (uniform per-group error of the balanced trims), "
+    "control_mode: open_loop|whole_angle (sets the control.mode parameter when the schema has "
+    "it)}, metrics [" + ", ".join(METRICS) + "], limits "
     "{METRIC: [LOW, HIGH]}. Parameter names as in 'mrig-sim params'. See the README section "
     "'Monte Carlo tolerance and yield studies'.")
 

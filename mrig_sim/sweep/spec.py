@@ -12,6 +12,9 @@ Schema (see the README section "Monte Carlo tolerance and yield studies")::
       excitation.detuning_mode: {dist: choice, values: [tongue_center, fixed]}
     protocol: {rate_profile: "constant:1", duration: 2.0, balance: false,
                control_mode: open_loop, static_duration: 2.0, output_rate: 200}
+    # balance: true trims each disk first (sweep/balancing.py); trim_error_v: X [V] (needs
+    # balance) adds U[-X, X] per group; control_mode sets the schema's control.mode, and
+    # whole_angle is refused while the schema has no such parameter
     metrics: [split_hz, lock_in_rate_rad_s, drift_deg_h, scale_factor_error_ppm,
               arw_deg_rt_h, status]
     limits: {lock_in_rate_rad_s: [0.0, 0.01]}     # inclusive [low, high]; null = open side
