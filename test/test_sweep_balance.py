@@ -196,3 +196,20 @@ def test_lock_in_counts_every_defect_kind(defect, f_rad_s):
     row = _one_disk(defect, balance=False)
     eta = abs(GyroModel.from_parameters(ParameterSet(QUIET)).coefficients.eta)
     assert row["lock_in_rate_rad_s"] == pytest.approx(f_rad_s / eta, rel=2e-4)
+
+
+def test_lock_in_of_a_disk_with_large_trims_is_finite():
+    """Run 23 of the README's balanced study (delta_rho = 7.5e-5, trims up to 1.97 V): the
+    phase root search misses the trimmed ideal disk's pumped cycle; refined from the untrimmed
+    one it is found, and the lock-in is finite (it was NaN, i.e. a spurious failure).  The
+    first-order residue of the trims' 4/6 theta harmonics: a few rad/s (docs/model.md 7.3:
+    2.6 rad/s at delta_rho = 1e-4)."""
+    from dataclasses import replace
+    from pathlib import Path
+
+    from mrig_sim.sweep.spec import load_spec
+
+    spec = load_spec(Path(__file__).parent.parent / "docs" / "sweep" / "fab_balanced.yaml")
+    row = run_one(replace(spec, metrics=("lock_in_rate_rad_s", "status")), 23)
+    assert row["status"] == "ok" and max(abs(row[c]) for c in TRIM_COLUMNS) > 1.5
+    assert 0.5 < row["lock_in_rate_rad_s"] < 50.0

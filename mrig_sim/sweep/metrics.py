@@ -39,7 +39,8 @@ from scipy.optimize import nnls
 from mrig_sim.analysis.allan import allan_deviation
 from mrig_sim.dynamics.analytic import phase_reduction
 from mrig_sim.dynamics.model import GyroModel
-from mrig_sim.dynamics.precession import ideal_coefficients, pumped_standing_wave
+from mrig_sim.dynamics.precession import (ideal_coefficients, pumped_standing_wave,
+                                          refine_standing_wave)
 from mrig_sim.dynamics.slow_flow import SlowFlow
 from mrig_sim.dynamics.system import ModalSystem
 from mrig_sim.resonator.reduction import ReducedBasis
@@ -77,7 +78,12 @@ def mirrored(profile: RateProfile) -> RateProfile:
                    amplitude=-profile.amplitude, offset=-profile.offset)
 
 
-def lock_in_rate(model: GyroModel) -> float:
+def _ideal_flow(model: GyroModel) -> SlowFlow:
+    c = model.coefficients
+    return SlowFlow.from_system(ModalSystem.from_coefficients(ideal_coefficients(model.basis, c)))
+
+
+def lock_in_rate(params: Mapping[str, object], model: GyroModel) -> float:
     """Analytic lock-in rate ``max|F(theta)| / |eta|`` [rad/s]; NaN without a stable pumped
     state.  F is the first-order phase reduction (:func:`mrig_sim.dynamics.analytic.
     phase_reduction`, 64 angles) of everything that breaks the rotation symmetry -- density,
@@ -85,11 +91,18 @@ def lock_in_rate(model: GyroModel) -> float:
     standing waves of the ideal disk at the same voltages, Q and pump frequency
     (:func:`~mrig_sim.dynamics.precession.ideal_coefficients`, as ``mrig-sim balance``).  So
     after balancing it keeps the 4 theta / 6 theta harmonics the trims leave (docs/model.md
-    7.3); the second-order residue of two large cancelling perturbations is not in it."""
-    c = model.coefficients
-    ideal = SlowFlow.from_system(ModalSystem.from_coefficients(ideal_coefficients(model.basis,
-                                                                                   c)))
+    7.3); the second-order residue of two large cancelling perturbations is not in it.
+
+    Trims of ~2 V move the mean V^2 enough for the phase root search to miss the pumped cycle
+    (2 of 200 balanced as-fabricated disks); then the cycle of the untrimmed ideal disk is
+    refined onto the trimmed one (Gauss-Newton, as ``mrig-sim balance`` does)."""
+    ideal = _ideal_flow(model)
     steady = pumped_standing_wave(ideal)
+    if steady is None and any(params.get("excitation.trim_voltages") or ()):
+        untrimmed = GyroModel.from_parameters(
+            params.updated({"excitation.trim_voltages": (0.0, 0.0, 0.0, 0.0)}), basis=model.basis)
+        guess = pumped_standing_wave(_ideal_flow(untrimmed))
+        steady = None if guess is None else refine_standing_wave(ideal, guess)
     if steady is None:
         return math.nan
     red = phase_reduction(ideal, model.flow, steady)
@@ -171,7 +184,7 @@ def measure(params: Mapping[str, object], protocol: Protocol, metrics: tuple[str
         f1, f2 = model.coefficients.linear_frequencies()
         m.values["split_hz"] = abs(f2 - f1) / (2.0 * math.pi)
     if "lock_in_rate_rad_s" in metrics:
-        m.values["lock_in_rate_rad_s"] = lock_in_rate(model)
+        m.values["lock_in_rate_rad_s"] = lock_in_rate(params, model)
     if "drift_deg_h" in metrics or "scale_factor_error_ppm" in metrics:
         drift, sf = _drift_and_scale_factor(params, protocol, model.basis, m)
         m.values["drift_deg_h"], m.values["scale_factor_error_ppm"] = drift, sf
