@@ -5,7 +5,9 @@ This is the one seam a later ensemble kernel replaces: the engine calls a
 the physics.  :func:`run_chunk` (the default) steps the runs one by one with the existing
 batch API (:mod:`mrig_sim.sweep.metrics`); an ensemble kernel would instead sample the same
 runs (:func:`~mrig_sim.sweep.sampling.sample_run`) and step them together, returning a table
-of the same :func:`table_schema`.
+of the same :func:`table_schema`.  With ``protocol.balance`` each run's parameters come from
+:func:`~mrig_sim.sweep.balancing.balance_run` (per run, before stepping), which an ensemble
+runner calls the same way.
 """
 
 from __future__ import annotations
@@ -113,7 +115,7 @@ def run_one(spec: SweepSpec, run: int) -> dict[str, object]:
         except Exception as exc:         # noqa: BLE001 -- one bad run must not stop a sweep
             status, message = "error", _error_message(exc)
         else:
-            if STATUS_RANK.get(m.status, 3) > STATUS_RANK.get(status, 3):
+            if STATUS_RANK.get(m.status, 4) > STATUS_RANK.get(status, 4):
                 status, message = m.status, m.message
             values.update({k: v for k, v in m.values.items() if k in values})
     for k, v in values.items():
