@@ -17,6 +17,7 @@ import argparse
 from pathlib import Path
 
 import matplotlib
+import matplotlib.ticker
 import numpy as np
 import pyarrow.parquet as pq
 
@@ -100,6 +101,7 @@ def main() -> None:
     ax[0].set_ylabel("fraction of disks with lock-in below x")
     ax[0].legend(fontsize=8)
     ax[1].axhline(LOCK_IN_LIMIT, color="k", ls="--", lw=1)
+    ax[1].xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     ax[1].set_xlabel("largest defect: max(δρ, δE/11, g)")
     ax[1].set_ylabel("lock-in rate [rad/s]")
     ax[2].axvline(0.5, color="k", ls="--", lw=1, label="locked below 0.5")
