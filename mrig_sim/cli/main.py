@@ -92,6 +92,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="print JSON (keys trim_voltages, split_before_hz, split_after_hz, "
                         "drift_amplitude_before_rad_s, drift_amplitude_after_rad_s, "
                         "principal_axis_before_rad, ...)")
+    p.add_argument("--identify", action="store_true",
+                   help="identify the drift from the sensor's own readout (pattern angle and "
+                        "quadrature of a replica probed at rest) and trim it as a device does "
+                        "(docs/model.md 7.4); compared with the model's answer (JSON key "
+                        "'identify')")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=balance_command.cmd_balance)
 
     p = sub.add_parser("simulate", help="run the gyro offline under a rate profile",

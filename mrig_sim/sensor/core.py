@@ -259,6 +259,21 @@ class GyroCore:
         self._reacquire()
         self._readout.reset(self._estimated_state(0.0), self.time)
 
+    def place_pattern(self, modal_angle: float) -> None:
+        """Turn the standing wave to the modal pattern angle ``modal_angle`` [rad] (amplitude,
+        quadrature and phase against the pump kept) and re-reference the readout as after
+        :meth:`reset`: the pattern placement of a calibration (a device moves the pattern
+        with its forcer electrodes; modelled as an instantaneous rotation of the slow state).
+        """
+        from mrig_sim.dynamics.analytic import rotate_state  # noqa: PLC0415
+        from mrig_sim.dynamics.orbital import orbital_elements  # noqa: PLC0415
+
+        x = self._stepper.state
+        turn = float(modal_angle) - orbital_elements(x).wrapped_angle
+        self._stepper.reset(rotate_state(x, turn))
+        self._reacquire()
+        self._readout.reset(self._estimated_state(0.0), self.time)
+
     def advance(self, dt: float, rate: float, rate_end: float | None = None,
                 max_substeps: int | None = None) -> str:
         """Integrate ``dt`` [s] with the true rate ``rate`` [rad/s] (ramped to ``rate_end``),
