@@ -28,6 +28,8 @@ ERROR in /diagnostics, the 'not measured' rate variance, time still advances), s
 parameter services and SIGINT are never blocked for more than ~0.3 s.
 
 Service ``~/reset`` (std_srvs/Trigger): re-initialise the standing wave and zero the angle.
+Service ``~/balance`` (std_srvs/Trigger): identify the drift from the readout and apply the
+trims while the Imu keeps publishing (:mod:`.balance_service`).
 """
 
 from __future__ import annotations
@@ -57,6 +59,7 @@ from mrig_sim.sensor.core import GyroCore
 from mrig_sim.sensor.errors import ProfileError
 from mrig_sim.sensor.profiles import parse_profile
 
+from .balance_service import BalanceService
 from .parameter_rules import ParameterRules
 from .rate_subscription import RateSubscription
 from .inputs import InputLossMonitor, StepClock, TopicRateInput
@@ -167,6 +170,7 @@ class GyroNode(RateSubscription, ParameterRules, Node):
         self._input_retry_at = 0.0
         self._setup_input(params)
         self.create_service(Trigger, "~/reset", self._on_reset)
+        self._balance = BalanceService(self)
 
         self._recorder: NodeRecorder | None = None
         if params["recording.enabled"]:
@@ -483,7 +487,7 @@ class GyroNode(RateSubscription, ParameterRules, Node):
             ("rebuild worker", self._rebuilder.kind),
             ("recording", str(self._recorder.path) if self._recorder is not None else "off"),
             ("recording dropped", self._recorder.dropped if self._recorder is not None else 0),
-        ]
+        ] + self._balance.diagnostic_values()
         return level, message, values
 
     def _predicted_substeps(self) -> float:
@@ -526,6 +530,7 @@ class GyroNode(RateSubscription, ParameterRules, Node):
         if self._closed:
             return
         self._closed = True
+        self._balance.close()
         self._rebuilder.shutdown()
         rec = self._recorder
         self._close_recording()
