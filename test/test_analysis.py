@@ -10,7 +10,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mrig_sim.analysis.analyze import RAD_S_TO_DEG_H, analyze, find_segments, true_angle
+from mrig_sim.analysis.analyze import (
+    RAD_S_TO_DEG_H,
+    analyze,
+    epoch_settings,
+    find_segments,
+    true_angle,
+)
 from mrig_sim.analysis.bagdata import read_bag
 from mrig_sim.cli.main import main
 from mrig_sim.params import ParameterSet
@@ -210,3 +216,29 @@ def test_demo_batch_form(tmp_path, capsys, monkeypatch):
     monkeypatch.delenv("MRIG_SIM_NETNS", raising=False)
     assert main(["demo", "--node", "--out", str(out), "--quiet"]) == 2
     assert "network namespace" in capsys.readouterr().err
+
+
+def test_trims_and_control_mode_per_epoch(tmp_path, capsys):
+    """analyze names each epoch's trims and control mode (issue 9 item 7); a trim change
+    starts an epoch; a bag without control.mode reads as open_loop."""
+    write_batch_bag(tmp_path / "bag", ParameterSet(PHYSICS_NOISE_OFF),
+                    parse_profile("constant:20"), 1.0, 100.0,
+                    changes=[(0.5, {"excitation.trim_voltages": [0.1, 0.0, -0.1, 0.0]})])
+    rep = analyze(read_bag(tmp_path / "bag")).report
+    eps = rep["summary"]["epoch_settings"]
+    assert [(e["index"], e["t_start"], e["trim_voltages"]) for e in eps] == [
+        (0, 0.0, [0.0, 0.0, 0.0, 0.0]), (1, 0.5, [0.1, 0.0, -0.1, 0.0])]
+    expected_mode = "open_loop"
+    if "control.mode" in ParameterSet({}).as_dict():     # recorded once the loops exist
+        expected_mode = ParameterSet({})["control.mode"]
+    assert {e["control_mode"] for e in eps} == {expected_mode}
+    s0, s1 = rep["segments"]
+    assert s0["trim_voltages"] == [0.0] * 4 and s1["trim_voltages"] == [0.1, 0.0, -0.1, 0.0]
+    assert s1["control_mode"] == expected_mode
+    assert main(["analyze", str(tmp_path / "bag")]) == 0
+    out = capsys.readouterr().out
+    assert ("epoch 1 from t = 0.500 s: trims [+0.1000, +0.0000, -0.1000, +0.0000] V, "
+            "control") in out
+    # a bag recorded before control.mode existed
+    assert epoch_settings({"excitation.trim_voltages": [1, 2, 3, 4]}) == {
+        "trim_voltages": [1.0, 2.0, 3.0, 4.0], "control_mode": "open_loop"}

@@ -49,7 +49,10 @@ def test_balance_service_identifies_and_applies_trims(tmp_path):
         # worker process; a stall would show as a gap of the call's duration)
         stamps = [t for t, _ in probe.messages["imu"][before:] if t0 <= t <= t1]
         assert t1 - t0 > 1.0 and len(stamps) > 0.5 * 100.0 * (t1 - t0)
-        gap = max(np.diff([t0] + stamps + [t1]))
+        gaps = np.diff([t0] + stamps + [t1])
+        gap = float(np.max(gaps))
+        where = ([t0] + stamps)[int(np.argmax(gaps))] - t0
+        print(f"largest gap at {where:.2f} s after the call")
         print(f"~/balance: {t1 - t0:.2f} s, {len(stamps)} imu, largest gap {gap * 1e3:.0f} ms;"
               f" {reply.message}")
         assert gap < 0.5

@@ -43,7 +43,10 @@ tens of ms, while segments are normally seconds long):
 * ``rate_output_mean_rad_s``: time-weighted mean of the Imu angular_velocity.z;
 * ``angle_error_rad``: Imu yaw (unwrapped) minus the true angle at the segment end (since the
   start of the run), ``segment_angle_error_rad`` the part accumulated within the segment;
-* mean energy E, quadrature q, major semi-axis r; worst ``/diagnostics`` level in the segment.
+* mean energy E, quadrature q, major semi-axis r; worst ``/diagnostics`` level in the segment;
+* ``trim_voltages`` and ``control_mode`` of the segment's epoch (also listed per epoch in
+  ``summary.epoch_settings``: index, start, trims, control mode; ``control.mode`` defaults to
+  ``open_loop`` when the bag does not record it).
 
 The **true angle** is the integral of the true rate the model was driven with.  When the bag
 says it ran a built-in profile (batch: custom_data ``rate_profile``; node:
@@ -81,7 +84,9 @@ RATE_FLOOR = 1e-9
 #: |analytic rate| [rad/s] below which precession_rel_error is not evaluated (rest)
 PRECESSION_FLOOR = 1e-9
 #: parameters whose change starts a new epoch
-EPOCH_PREFIXES = ("rate_input.", "publish_rate")
+EPOCH_PREFIXES = ("rate_input.", "publish_rate", "control.", "excitation.trim_voltages")
+#: control mode of a bag that does not record ``control.mode`` (before issue 9 item 4)
+DEFAULT_CONTROL_MODE = "open_loop"
 
 #: ``--tolerance`` names -> (description, function of one segment -> value or None)
 TOLERANCE_NAMES = {
@@ -172,6 +177,13 @@ def epochs(data: BagData) -> list[Epoch]:
         current.update(ev.changed)
         out.append(Epoch(ev.time, dict(current)))
     return out
+
+
+def epoch_settings(values: Mapping[str, object]) -> dict:
+    """The electronics of one epoch: group trims [V] and the control mode."""
+    trims = values.get("excitation.trim_voltages", (0.0, 0.0, 0.0, 0.0))
+    return {"trim_voltages": [float(v) for v in trims],
+            "control_mode": str(values.get("control.mode", DEFAULT_CONTROL_MODE))}
 
 
 # -- true angle --------------------------------------------------------------------------------
@@ -371,6 +383,7 @@ def segment_stats(data: BagData, seg: Segment, win: np.ndarray, model, true_ang:
         "quadrature_mean": float(np.mean(data.quadrature[win])),
         "major_mean": float(np.mean(data.major[win])),
         "diagnostic_level": worst,
+        **epoch_settings(epoch_values),
         "parameters": {k: epoch_values[k] for k in sorted(epoch_values) if k in CORE_NAMES},
     }
 
@@ -424,6 +437,8 @@ def analyze(data: BagData, settle: float = SETTLE_FRACTION,
         "settle_fraction": settle,
         "segments": len(seg_rows),
         "epochs": len(eps),
+        "epoch_settings": [{"index": i, "t_start": max(0.0, e.start), **epoch_settings(e.values)}
+                           for i, e in enumerate(eps)],
         "eta": float(coeffs.eta),
         "omega_rad_s": float(coeffs.omega),
         "cubic_total_A8": float(coeffs.cubic_total),
@@ -523,6 +538,10 @@ def format_table(report: dict) -> str:
             f"{r['drift_deg_h']:>10.3f} {_fmt(r['scale_factor'], '12.9f'):>12} "
             f"{r['angle_error_rad']:>10.2e}")
     lines.append("")
+    for e in s.get("epoch_settings", []):
+        trims = ", ".join(f"{t:+.4f}" for t in e["trim_voltages"])
+        lines.append(f"epoch {e['index']} from t = {e['t_start']:.3f} s: trims [{trims}] V, "
+                     f"control {e['control_mode']}")
     lines.append(f"final angle: true {s['final_true_angle_rad']:+.6f} rad, estimated "
                  f"{s['final_estimated_angle_rad']:+.6f} rad, error "
                  f"{s['final_angle_error_rad']:+.3e} rad; max |drift| "
