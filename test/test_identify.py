@@ -14,9 +14,16 @@ from mrig_sim.dynamics import precession
 from mrig_sim.dynamics.balance import balance
 from mrig_sim.dynamics.model import GyroModel
 from mrig_sim.params import ParameterSet
-from mrig_sim.sensor.calibration import IdentifySettings, identify_trims
+from mrig_sim.sensor.calibration import IdentifySettings, identify_trims, measure_drift
 
-from test_balance import CASES
+from test_balance import CASES as MODEL_CASES
+
+#: the balance test's cases plus the same kinds at other angles and sizes
+CASES = dict(MODEL_CASES, **{
+    "density_b": {"defects.density_amplitude": 3e-5, "defects.density_angle": -2.4},
+    "stiffness_b": {"defects.stiffness_amplitude": 5e-5, "defects.stiffness_angle": 0.9},
+    "gap_b": {"defects.gap_amplitude": 3e-4, "defects.gap_angle": -1.1},
+})
 
 
 def model_trims(params: ParameterSet) -> np.ndarray:
@@ -67,3 +74,19 @@ def test_identify_cli_json(capsys):
     for key in ("residual_drift_amplitude_rad_s", "simulated_time_s", "wall_time_s",
                 "measurements", "converged", "trim_voltages"):
         assert key in ident
+
+
+def test_measured_damping_drift_is_lynchs():
+    """Independent check of the probe: a damping mismatch alone drifts at Lynch's closed form
+    F = omega delta / (4 Q) (docs/model.md 7.2); the readout-measured first harmonic at zero
+    trims must give it (noise sigma of the measurement 2e-4 rad/s: tolerance 1e-3 relative).
+    The device trims this drift too (it cannot tell it from a split's in open loop), where
+    the model's balance leaves it alone: the identified trims are then not zero."""
+    params = ParameterSet({"defects.damping_mismatch": 1e-2, "defects.damping_angle": 0.3})
+    model = GyroModel.from_parameters(params)
+    lynch = model.coefficients.omega * 1e-2 / (4.0 * float(params["resonator.quality_factor"]))
+    settings = IdentifySettings()
+    measured = measure_drift(params, (0.0, 0.0, 0.0, 0.0), settings.fine, settings)
+    assert measured.drift_amplitude == pytest.approx(lynch, rel=1e-3)
+    res = identify_trims(params)
+    assert res.converged and max(abs(t) for t in res.trim_voltages) > 1e-4

@@ -61,3 +61,19 @@ def test_balance_service_identifies_and_applies_trims(tmp_path):
         assert values["balance"] == "done"
         assert float(values["balance residual drift [rad/s]"]) < 1e-2
         assert "applied" in values["balance result"]
+
+
+def test_balance_service_without_a_pumped_cycle_fails_and_changes_nothing(tmp_path):
+    # pump off: the standing wave decays, there is no drift to identify
+    with RunningNode(tmp_path, {"publish_rate": 50.0, "excitation.ac_voltage": 0.0,
+                                "defects.density_amplitude": 1e-5}) as run:
+        probe = run.probe
+        client = probe.node.create_client(Trigger, "/mrig_gyro/balance")
+        assert client.wait_for_service(timeout_sec=10.0)
+        reply = probe.result(client.call_async(Trigger.Request()), timeout=120.0)
+        assert not reply.success
+        assert "decays" in reply.message
+        assert list(probe.get(["excitation.trim_voltages"])[0]) == [0.0, 0.0, 0.0, 0.0]
+        _, _, values = probe.wait_diagnostics(
+            lambda lvl, msg, vals: vals.get("balance") == "failed", timeout=10.0)
+        assert values["balance"] == "failed"

@@ -46,8 +46,6 @@ class BalanceService:
         import rclpy  # noqa: PLC0415
 
         self._node = node
-        self._lock = threading.Lock()
-        self._running = False
         self._proc: subprocess.Popen | None = None
         self._pending: tuple | None = None          # trims to apply on the node's thread
         self._applied = threading.Event()
@@ -79,19 +77,11 @@ class BalanceService:
 
     # -- the call (helper thread) --------------------------------------------------------------
     def _on_call(self, request, response):
-        with self._lock:
-            if self._running:
-                response.success = False
-                response.message = "~/balance: an identification is already running"
-                return response
-            self._running = True
+        """One identification; calls are served one after the other (one helper thread)."""
         try:
             response.success, response.message = self._run()
         except Exception as exc:  # noqa: BLE001
             response.success, response.message = False, f"~/balance failed: {exc}"
-        finally:
-            with self._lock:
-                self._running = False
         self.state = "done" if response.success else "failed"
         self.message = response.message
         self._node.get_logger().info(response.message)
