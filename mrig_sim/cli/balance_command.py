@@ -23,7 +23,8 @@ def identify_summary(params, model_trims, quiet: bool = True) -> dict:
     from mrig_sim.sensor.calibration import identify_trims  # noqa: PLC0415
 
     with tqdm(desc="identify", unit="measurement", disable=quiet) as bar:
-        res = identify_trims(params, progress=lambda _text: bar.update(1))
+        res = identify_trims(params, start_trims=tuple(params["excitation.trim_voltages"]),
+                             progress=lambda _text: bar.update(1))
     out = res.as_dict()
     ident, model = np.array(res.trim_voltages), np.array(model_trims, dtype=float)
     scale = float(np.linalg.norm(model))
