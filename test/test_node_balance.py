@@ -34,7 +34,9 @@ def test_balance_service_identifies_and_applies_trims(tmp_path):
         probe = run.probe
         client = probe.node.create_client(Trigger, "/mrig_gyro/balance")
         assert client.wait_for_service(timeout_sec=10.0)
+        time.sleep(1.0)
         before = len(probe.messages["imu"])
+        pre = [t for t, _ in probe.messages["imu"] if t >= time.monotonic() - 1.0]
         t0 = time.monotonic()
         reply = probe.result(client.call_async(Trigger.Request()), timeout=300.0)
         t1 = time.monotonic()
@@ -44,18 +46,20 @@ def test_balance_service_identifies_and_applies_trims(tmp_path):
         # within 1 % of the model's answer (docs/model.md 7.4: measured 2e-5 .. 2e-3)
         assert np.linalg.norm(trims - expected) < 1e-2 * np.linalg.norm(expected), (
             trims, expected)
-        # publication did not stop: at 100 Hz, the Imu kept coming over the whole call
-        # (the largest receive gap bounded by 0.5 s: the identification runs in a niced
-        # worker process; a stall would show as a gap of the call's duration)
+        # publication did not stop: the Imu kept coming over the whole call at no less than
+        # half the rate of the second before it (on a loaded machine that is below 100 Hz),
+        # and the largest receive gap is well below the call's duration (a blocked timer
+        # would show as one gap of the whole call; measured 19-123 ms for a 2.5-3.7 s call)
         stamps = [t for t, _ in probe.messages["imu"][before:] if t0 <= t <= t1]
-        assert t1 - t0 > 1.0 and len(stamps) > 0.5 * 100.0 * (t1 - t0)
+        assert t1 - t0 > 1.0
+        assert len(stamps) > 0.5 * len(pre) * (t1 - t0), (len(stamps), len(pre), t1 - t0)
         gaps = np.diff([t0] + stamps + [t1])
         gap = float(np.max(gaps))
         where = ([t0] + stamps)[int(np.argmax(gaps))] - t0
         print(f"largest gap at {where:.2f} s after the call")
         print(f"~/balance: {t1 - t0:.2f} s, {len(stamps)} imu, largest gap {gap * 1e3:.0f} ms;"
               f" {reply.message}")
-        assert gap < 0.5
+        assert gap < min(0.5, 0.25 * (t1 - t0)), (gap, t1 - t0)
         level, _, values = probe.wait_diagnostics(
             lambda lvl, msg, vals: vals.get("balance") == "done", timeout=10.0)
         assert values["balance"] == "done"

@@ -52,10 +52,11 @@ class BalanceService:
         self._apply_reason = ""
         self.state = "idle"
         self.message = "not run"
-        self.residual = float("nan")
+        self.residual: float | None = None        # [rad/s], None until a run succeeds
         self._closed = False
         self._helper = rclpy.create_node(f"{node.get_name()}_balance", context=node.context,
                                          namespace=node.get_namespace(),
+                                         use_global_arguments=False,   # no __node remap
                                          start_parameter_services=False)
         self._helper.create_service(Trigger, f"{node.get_fully_qualified_name()}/balance",
                                     self._on_call)
@@ -67,11 +68,12 @@ class BalanceService:
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _spin(self) -> None:
-        while not self._closed:
+        context = self._node.context
+        while not self._closed and context.ok():
             try:
                 self._executor.spin_once(timeout_sec=0.1)
             except Exception:  # noqa: BLE001  (context shut down while closing)
-                if self._closed:
+                if self._closed or not context.ok():
                     return
                 raise
 
@@ -150,7 +152,8 @@ class BalanceService:
     # -- reporting ------------------------------------------------------------------------------
     def diagnostic_values(self) -> list[tuple[str, object]]:
         return [("balance", self.state), ("balance result", self.message),
-                ("balance residual drift [rad/s]", float(self.residual))]
+                ("balance residual drift [rad/s]",
+                 float(self.residual) if self.residual is not None else "not run")]
 
     def close(self) -> None:
         self._closed = True

@@ -170,7 +170,6 @@ class GyroNode(RateSubscription, ParameterRules, Node):
         self._input_retry_at = 0.0
         self._setup_input(params)
         self.create_service(Trigger, "~/reset", self._on_reset)
-        self._balance = BalanceService(self)
 
         self._recorder: NodeRecorder | None = None
         if params["recording.enabled"]:
@@ -182,6 +181,7 @@ class GyroNode(RateSubscription, ParameterRules, Node):
         self._step_timer = self.create_timer(_period(params), self._guarded(self._on_step))
         self._diag_timer = self.create_timer(1.0, self._guarded(self._on_diagnostics),
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._balance = BalanceService(self)     # last: it starts a thread
         self.get_logger().info(
             f"mrig_gyro up: {params['publish_rate']:g} Hz on {self._pubs['imu'].topic_name}, "
             f"rate input {params['rate_input.source']}"

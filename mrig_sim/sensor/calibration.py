@@ -4,20 +4,22 @@
 
 The routine drives a replica of the sensor (:class:`~mrig_sim.sensor.core.GyroCore` with the
 same parameters: the same physics, noise included) at rest and reads only what the readout
-gives -- the pattern angle theta of the demodulated (C, S) orbit.  It never reads the model's
-coefficients or the analytic drift.
+gives -- the pattern angle theta, major axis r and quadrature q of the demodulated (C, S)
+orbit.  It never reads the model's coefficients or the analytic drift.
 
 * **Probe** (:func:`measure_drift`): settle the pumped standing wave, then place the pattern at
   ``probes`` modal angles ``theta_k = k pi / probes`` (the forcer electrodes' job,
   :meth:`GyroCore.place_pattern`), wait ``settle`` seconds and fit the slope of theta(t) over
   ``window`` seconds: the drift theta' at the mean angle.  A least-squares fit of
   ``c0 + sum_{h<=3} (c_h cos 2h theta + s_h sin 2h theta)`` to the probes gives the drift's
-  first harmonic ``y = (c_1, s_1)`` -- the Adler vector (F_c, F_s) of section 7.2 as measured.
+  first harmonic ``y = (c_1, s_1)`` -- the Adler vector (F_c, F_s) of section 7.2 as measured;
+  the same fit of the slope of q/r gives the quadrature growth's first harmonic.
 * **Two stages.**  A large split (F ~ 900 rad/s for a density defect of 1e-4) locks the pattern
   within a millisecond, faster than the pumped cycle relaxes (~300 1/s), so the settled drift
-  cannot be measured there.  The **coarse** stage uses the drift right after placement
-  (``settle`` 0, window 1 ms), a first-order measure of the same anisotropy that vanishes near
-  balance; the **fine** stage the settled drift (30 ms, then 10 ms).
+  cannot be measured there.  The **coarse** stage nulls the quadrature growth right after
+  placement (``settle`` 0, window 0.1 ms): (q/r)' = -(omega/2)(d_s cos 2 theta - d_c sin 2
+  theta) for a deviatoric split (d_c, d_s), nearly linear in the trims, vanishing near balance;
+  the **fine** stage the settled drift (30 ms, then 10 ms).
 * **Trims.**  Each stage is Newton's method in the antisymmetric pair trims
   ``(u_c, u_s, -u_c, -u_s)`` (the 2n harmonic, section 7.3) with the Jacobian identified by
   trim perturbations (central differences of the measured y), kept while it contracts (Broyden
@@ -34,7 +36,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mrig_sim.params import ParameterSet
+from mrig_sim.dynamics.balance import pair_trims
+from mrig_sim.params import ParameterError, ParameterSet
 
 from .core import GyroCore
 
@@ -127,11 +130,6 @@ class IdentifyResult:
         return out
 
 
-def pair_trims(u: np.ndarray) -> tuple[float, float, float, float]:
-    """Group trims [V] of the antisymmetric pairs: (u_c, u_s, -u_c, -u_s)."""
-    return (float(u[0]), float(u[1]), -float(u[0]), -float(u[1]))
-
-
 def fit_drift(angles: np.ndarray, rates: np.ndarray) -> np.ndarray:
     """Least-squares c0, c1, s1, ... of rates = c0 + sum_h c_h cos 2h th + s_h sin 2h th."""
     cols = [np.ones_like(angles)]
@@ -220,8 +218,16 @@ def _newton(measure: Callable[[np.ndarray], DriftMeasurement],
             break
         if float(np.linalg.norm(du)) > max_step:
             du = du * (max_step / float(np.linalg.norm(du)))
+        m_new = None
+        for _ in range(6):          # a step outside the voltage range is halved
+            try:
+                m_new = measure(u + du)
+                break
+            except ParameterError:
+                du = 0.5 * du
+        if m_new is None:
+            break
         u_new = u + du
-        m_new = measure(u_new)
         y_new = target(m_new)
         log.append({"stage": stage, "trims": list(m_new.trims), "target": norm(m_new),
                     "drift_amplitude_rad_s": m_new.drift_amplitude})
@@ -288,4 +294,4 @@ def identify_trims(params: Mapping[str, object] | ParameterSet,
 
 
 __all__ = ["DriftMeasurement", "IdentifyResult", "IdentifySettings", "Stage", "fit_drift",
-           "identify_trims", "measure_drift", "pair_trims"]
+           "identify_trims", "measure_drift"]
