@@ -28,6 +28,8 @@ ERROR in /diagnostics, the 'not measured' rate variance, time still advances), s
 parameter services and SIGINT are never blocked for more than ~0.3 s.
 
 Service ``~/reset`` (std_srvs/Trigger): re-initialise the standing wave and zero the angle.
+Service ``~/balance`` (std_srvs/Trigger): identify the drift from the readout and apply the
+trims while the Imu keeps publishing (:mod:`.balance_service`).
 """
 
 from __future__ import annotations
@@ -57,6 +59,7 @@ from mrig_sim.sensor.core import GyroCore
 from mrig_sim.sensor.errors import ProfileError
 from mrig_sim.sensor.profiles import parse_profile
 
+from .balance_service import BalanceService
 from .parameter_rules import ParameterRules
 from .rate_subscription import RateSubscription
 from .inputs import InputLossMonitor, StepClock, TopicRateInput
@@ -178,6 +181,7 @@ class GyroNode(RateSubscription, ParameterRules, Node):
         self._step_timer = self.create_timer(_period(params), self._guarded(self._on_step))
         self._diag_timer = self.create_timer(1.0, self._guarded(self._on_diagnostics),
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._balance = BalanceService(self)     # last: it starts a thread
         self.get_logger().info(
             f"mrig_gyro up: {params['publish_rate']:g} Hz on {self._pubs['imu'].topic_name}, "
             f"rate input {params['rate_input.source']}"
@@ -483,7 +487,7 @@ class GyroNode(RateSubscription, ParameterRules, Node):
             ("rebuild worker", self._rebuilder.kind),
             ("recording", str(self._recorder.path) if self._recorder is not None else "off"),
             ("recording dropped", self._recorder.dropped if self._recorder is not None else 0),
-        ]
+        ] + self._balance.diagnostic_values()
         return level, message, values
 
     def _predicted_substeps(self) -> float:
@@ -526,6 +530,7 @@ class GyroNode(RateSubscription, ParameterRules, Node):
         if self._closed:
             return
         self._closed = True
+        self._balance.close()
         self._rebuilder.shutdown()
         rec = self._recorder
         self._close_recording()
