@@ -76,25 +76,36 @@ def test_default_configuration_sustains_a_precessing_standing_wave():
     res = simulate(params, parse_profile("constant:10"), 0.5, 1000.0)
     assert res.status == "ok"
     assert res.major[-1] > 0.3 and abs(res.quadrature[-1]) < 1e-9
+    # the pumped wave precesses at eta_eff Omega (second-order scale factor, docs/model.md
+    # s. 7, c = 1.24e-5 here); the readout divides by the nominal eta, so the angle output
+    # carries the same 1 + c (RK4: 1e-6)
+    c = res.model.scale_factor_correction
+    assert 1e-5 < c < 1.5e-5
     assert res.summary["measured_precession_rate_rad_s"] == pytest.approx(
-        res.model.coefficients.eta * 10.0, rel=1e-6)
-    assert res.estimated_angle[-1] == pytest.approx(5.0, rel=1e-6)
+        res.model.coefficients.eta * (1.0 + c) * 10.0, rel=1e-6)
+    assert res.estimated_angle[-1] == pytest.approx(5.0 * (1.0 + c), rel=1e-6)
 
 
 @pytest.mark.parametrize("updates", [
     {"excitation.dc_voltage": 8.0}, {"excitation.dc_voltage": 14.0},
     {"excitation.ac_voltage": 2.5}, {"excitation.ac_voltage": 5.0}])
 @pytest.mark.parametrize("rate", [-20.0, 2.0, 15.0])
-def test_parametric_excitation_keeps_eta_omega_on_the_ideal_disk(updates, rate):
+def test_parametric_excitation_keeps_eta_eff_omega_on_the_ideal_disk(updates, rate):
     """Every term of the ideal disk's modal equations is invariant under a rotation of
     (C, S); in the frame turning at eta Omega the Coriolis term cancels exactly (first-order
-    averaging), so the locked pumped wave precesses at eta Omega whatever W, dW, Omega are
-    (docs/model.md, section 6).  The residual ~1e-9 relative is the RK4 error."""
+    averaging), so the locked pumped wave precesses at one rate proportional to Omega; the
+    slow flow carries the second-order scale factor eta_eff = eta (1 + c) of the pumped
+    wave (docs/model.md, section 7; c ~ 1e-5, depends on W, dW).  The residual ~1e-9
+    relative is the RK4 error."""
     params = ParameterSet(PHYSICS_NOISE_OFF).updated(updates)
     res = simulate(params, parse_profile(f"constant:{rate}"), 0.4, 500.0)
     assert res.status == "ok"
+    c = res.model.scale_factor_correction
+    assert 1e-6 < c < 1e-4
     ratio = res.summary["measured_precession_rate_rad_s"] / (res.model.coefficients.eta * rate)
-    assert ratio == pytest.approx(1.0, abs=1e-6)
+    assert ratio == pytest.approx(1.0 + c, abs=1e-6)
+    assert res.summary["analytic_precession_rate_rad_s"] == pytest.approx(
+        res.summary["measured_precession_rate_rad_s"], rel=1e-6)
 
 
 def mean_rate(params, rate, duration, settle):

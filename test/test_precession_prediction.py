@@ -12,6 +12,7 @@ from mrig_sim.dynamics.analytic import instantaneous_precession_rate
 from mrig_sim.dynamics.model import GyroModel
 from mrig_sim.dynamics.orbital import orbital_elements, whole_turn_mean_rate
 from mrig_sim.dynamics.precession import pumped_precession_rate
+from mrig_sim.dynamics.slow_flow import SlowFlow
 from mrig_sim.params import ParameterSet
 from mrig_sim.sensor.profiles import parse_profile
 from mrig_sim.sensor.run import simulate
@@ -42,13 +43,16 @@ def measured(params: ParameterSet, rate: float, duration: float) -> dict:
 def test_pumped_drift_law_is_the_averaged_flow():
     # closed form (docs/model.md 7.1, quartic electrostatics) against the exact rate of the
     # averaged vector field; relative 1e-8: the flow's coefficients come from a 32-point
-    # quadrature (round-off 1e-12 on terms that cancel by ~1e3 at small q)
+    # quadrature (round-off 1e-12 on terms that cancel by ~1e3 at small q).  The closed form
+    # is that of the first-order averaged flow (eta Omega), so it is compared with the flow
+    # before the second-order scale factor (docs/model.md s. 7) is put on its Coriolis term.
     model = GyroModel.from_parameters(QUARTIC)
+    first_order = SlowFlow.from_system(model.system)
     rng = np.random.default_rng(8)
     for _ in range(20):
         x = rng.normal(size=4) * rng.uniform(0.05, 0.4)
         for rate in (0.0, 7.0):
-            exact = instantaneous_precession_rate(model.flow, x, rate)
+            exact = instantaneous_precession_rate(first_order, x, rate)
             assert pumped_precession_rate(model.coefficients, rate, x) == pytest.approx(
                 exact, rel=1e-8, abs=1e-9)
 

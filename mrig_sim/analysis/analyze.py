@@ -30,8 +30,10 @@ tens of ms, while segments are normally seconds long):
   (pump off or below threshold: free oscillations, ``analytic_law`` = ``eq4.7``) the free
   law (4.7) on the recorded r, q takes its place -- r and q are then first integrals set by
   the initial state, not by the parameters;
-  ``analytic_linear_rate_rad_s`` = eta Omega and ``analytic_nonlinear_rate_rad_s`` = their
-  difference (the defects' share);
+  ``analytic_linear_rate_rad_s`` = eta_eff Omega (the ideal pumped disk's rate, eta_eff =
+  eta (1 + ``scale_factor_correction``), the second-order scale factor of docs/model.md
+  section 7, ~1.2e-5) and ``analytic_nonlinear_rate_rad_s`` = their difference (the
+  defects' share);
 * ``paper_precession_rate_rad_s``: eq. (4.7) ``eta Omega - (omega A8/4) r q`` averaged over the
   window on the recorded r, q (``resonator/orbit``): the free-oscillation law of the paper,
   kept for the comparison (it does not hold under the pump);
@@ -326,7 +328,7 @@ def segment_stats(data: BagData, seg: Segment, win: np.ndarray, model, true_ang:
         if not np.all(np.isfinite(each)):      # no pumped limit cycle: free oscillations
             each = paper_each
         analytic = float(np.sum(0.5 * (each[1:] + each[:-1]) * w) / span)
-    linear = eta * omega_true
+    linear = prediction.eta * omega_true      # eta_eff Omega: the ideal pumped disk's rate
     nonlinear = analytic - linear
     drift = measured / eta - omega_true
     iv = win[win > 0]                       # intervals (t[i-1], t[i]] ending in the window
@@ -350,6 +352,7 @@ def segment_stats(data: BagData, seg: Segment, win: np.ndarray, model, true_ang:
         "measured_precession_rate_rad_s": measured,
         "analytic_precession_rate_rad_s": analytic,
         "analytic_linear_rate_rad_s": linear,
+        "scale_factor_correction": prediction.scale_factor_correction,
         "analytic_nonlinear_rate_rad_s": nonlinear,
         "paper_precession_rate_rad_s": paper,
         "lock_in_rate_rad_s": prediction.lock_in_rate,

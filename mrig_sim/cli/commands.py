@@ -135,6 +135,8 @@ def cmd_modes(args: argparse.Namespace) -> int:
 
 def coefficients_summary(params: ParameterSet) -> dict:
     """Everything ``mrig-sim coefficients --json`` prints."""
+    from mrig_sim.dynamics.precession import gyroscopic_scale_correction  # noqa: PLC0415
+
     config = ResonatorConfig.from_parameters(params)
     basis, coeffs = coefficients_for(config)
     f_mech = basis.omega / (2 * math.pi)
@@ -156,6 +158,8 @@ def coefficients_summary(params: ParameterSet) -> dict:
         "electrostatics_model": coeffs.electrostatics_model,
         "pump_frequency_hz": (2.0 + coeffs.detuning) * f_mech,
         "detuning_mode": config.excitation.detuning_mode,
+        # eta_eff/eta - 1 of the pumped standing wave (second order, docs/model.md s. 7)
+        "scale_factor_correction": gyroscopic_scale_correction(basis, coeffs),
     }
 
 
@@ -173,6 +177,8 @@ def cmd_coefficients(args: argparse.Namespace) -> int:
           f"(mechanical {s['mechanical_frequency_split_hz']:.6g} Hz)")
     print(f"pump frequency Lambda/2pi             {s['pump_frequency_hz'] / 1e6:.6f} MHz "
           f"({s['detuning_mode']})")
+    print(f"scale factor eta_eff/eta - 1          {s['scale_factor_correction']:+.6e} "
+          "(second order, pumped standing wave)")
     return 0
 
 

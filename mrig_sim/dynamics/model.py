@@ -23,7 +23,7 @@ from mrig_sim.resonator.reduction import (
 )
 
 from .orbital import state_for_standing_wave
-from .precession import PrecessionPrediction, predict_precession
+from .precession import PrecessionPrediction, gyroscopic_scale_correction, predict_precession
 from .slow_flow import SlowFlow, rest_growth_rate
 from .system import ModalSystem
 
@@ -53,8 +53,12 @@ class GyroModel:
                                     config.defects, config.electrode_coverage,
                                     config.electrostatics_model)
         system = ModalSystem.from_coefficients(coeffs)
+        # second-order scale factor of the pumped disk on the slow flow's Coriolis term
+        # (docs/model.md section 7; cached per parameter set, shared with the prediction)
+        flow = SlowFlow.from_system(system).with_gyroscopic_scale(
+            1.0 + gyroscopic_scale_correction(basis, coeffs))
         return cls(config=config, basis=basis, coefficients=coeffs, system=system,
-                   flow=SlowFlow.from_system(system),
+                   flow=flow,
                    initial_amplitude=float(params["initial.amplitude"]),
                    initial_pattern_angle=float(params["initial.pattern_angle"]),
                    max_step=float(params["integration.max_step"]))
@@ -72,6 +76,12 @@ class GyroModel:
     def rest_growth_rate(self) -> float:
         """Growth rate [1/s] of small oscillations (> 0: the pump sustains them)."""
         return rest_growth_rate(self.system)
+
+    @property
+    def scale_factor_correction(self) -> float:
+        """eta_eff/eta - 1 [1] the slow flow's Coriolis term carries (second order, 0 without
+        a pumped standing wave; docs/model.md section 7)."""
+        return self.flow.eta / self.coefficients.eta - 1.0
 
     @cached_property
     def precession_prediction(self) -> PrecessionPrediction:

@@ -10,12 +10,15 @@
   equation ``theta' = eta Omega + F sin 2 (theta - theta_star)``, the mean rate
   ``sign(eta Omega) sqrt((eta Omega)^2 - F^2)`` above lock-in and 0 below it, lock-in at
   ``|Omega| = F / |eta|``.  "Analytic": no simulated state is read, only the slow flow's
-  coefficients (a few ms per parameter set).
+  coefficients (a few ms per parameter set).  ``eta`` is the pumped disk's effective
+  ``eta_eff = eta (1 + c)``, c the second-order scale-factor correction
+  (:func:`gyroscopic_scale_correction`, ~1.2e-5 at Table 1).
 """
 
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -23,6 +26,7 @@ import numpy as np
 from mrig_sim.resonator.reduction import ModalCoefficients, ReducedBasis
 
 from .analytic import _single_mode_fixed_points, circular_components, rotate_state
+from .scale_factor import left_null_vector, scale_factor_correction
 from .slow_flow import SlowFlow
 from .system import ModalSystem
 
@@ -60,12 +64,15 @@ class PrecessionPrediction:
     """Adler's equation theta' = eta Omega + F sin 2 (theta - theta_star) (modal angle).
 
     Attributes:
-        eta: gyroscopic coefficient.
+        eta: effective gyroscopic coefficient eta_eff = eta (1 + scale_factor_correction)
+            of the pumped standing wave (second order, docs/model.md section 7).
         drift_amplitude: F [rad/s] >= 0 (all defects combined); nan without a pumped cycle.
         drift_angle: theta_star [rad, modal, in [0, pi)].
         cycle_amplitude: r of the ideal pumped standing wave (nan: none inside the gap).
         residual: largest |F(theta) - F sin 2(theta - theta_star)| on the samples [rad/s]
             (higher harmonics: second order in the defects).
+        scale_factor_correction: eta_eff/eta - 1 (0 without a pumped cycle;
+            :func:`~mrig_sim.dynamics.scale_factor.scale_factor_correction`).
     """
 
     eta: float
@@ -73,6 +80,7 @@ class PrecessionPrediction:
     drift_angle: float
     cycle_amplitude: float
     residual: float
+    scale_factor_correction: float = 0.0
 
     @property
     def lock_in_rate(self) -> float:
@@ -158,19 +166,15 @@ def predict_precession(basis: ReducedBasis, coeffs: ModalCoefficients,
     ``steady_guess``: a nearby standing wave, refined by :func:`refine_standing_wave` when the
     root search over the phase misses the cycle (used by the balancing Newton iteration).
     """
-    ideal = SlowFlow.from_system(ModalSystem.from_coefficients(ideal_coefficients(basis,
-                                                                                  coeffs)))
+    ideal, steady, w0 = ideal_limit_cycle(basis, coeffs)
     actual = flow if flow is not None else SlowFlow.from_system(
         ModalSystem.from_coefficients(coeffs))
-    steady = pumped_standing_wave(ideal)
     if steady is None and steady_guess is not None:
         steady = refine_standing_wave(ideal, steady_guess)
-    if steady is None:
+        w0 = None if steady is None else left_null_vector(ideal, steady)
+    if steady is None or w0 is None:
         return PrecessionPrediction(coeffs.eta, math.nan, math.nan, math.nan, math.nan)
-    vals, left = np.linalg.eig(ideal.jacobian(steady, 0.0).T)
-    w0 = left[:, int(np.argmin(np.abs(vals)))].real
-    a, m, b, n = steady
-    w0 = w0 / float(w0 @ np.array([-b, -n, a, m]))          # w . (rotation generator) = 1
+    correction = scale_factor_correction(ideal, steady, w0)
     angles = np.pi * np.arange(DRIFT_SAMPLES) / DRIFT_SAMPLES
     drift = np.array([float(rotate_state(w0, th) @ (actual.rhs(rotate_state(steady, th), 0.0)
                                                    - ideal.rhs(rotate_state(steady, th), 0.0)))
@@ -181,10 +185,55 @@ def predict_precession(basis: ReducedBasis, coeffs: ModalCoefficients,
     amp = math.hypot(c, s)
     theta_star = (0.5 * math.atan2(-c, s)) % math.pi
     fitted = c * np.cos(2.0 * angles) + s * np.sin(2.0 * angles)
-    out = PrecessionPrediction(coeffs.eta, amp, theta_star, float(
-        orbital_major(steady)), float(np.max(np.abs(drift - fitted))))
+    out = PrecessionPrediction(coeffs.eta * (1.0 + correction), amp, theta_star, float(
+        orbital_major(steady)), float(np.max(np.abs(drift - fitted))), correction)
     object.__setattr__(out, "_steady", steady)      # for the next guess (not a field)
     return out
+
+
+def _ideal_key(coeffs: ModalCoefficients) -> tuple:
+    """Hashable identity of an ideal disk's coefficients (everything its slow flow uses)."""
+    return (coeffs.omega, coeffs.mode_number, coeffs.damping, coeffs.eta, coeffs.electrostatic,
+            tuple(coeffs.voltage_squared), coeffs.detuning, coeffs.electrostatics_model,
+            tuple(coeffs.meander_harmonics), np.asarray(coeffs.mass).tobytes(),
+            np.asarray(coeffs.stiffness).tobytes(), np.asarray(coeffs.quartic).tobytes())
+
+
+_LIMIT_CYCLES: OrderedDict[tuple, tuple] = OrderedDict()
+_LIMIT_CYCLE_CACHE_SIZE = 32
+
+
+def ideal_limit_cycle(basis: ReducedBasis, coeffs: ModalCoefficients
+                      ) -> tuple[SlowFlow, np.ndarray | None, np.ndarray | None]:
+    """(ideal slow flow, its stable pumped standing wave x* or None, left null vector w0 or
+    None) of the defect-free disk with the voltages, Q and pump frequency of ``coeffs``.
+
+    Cached per parameter set (the last 32; the search costs 5-25 ms): the phase reduction and
+    the scale-factor correction of one model share it.  Copies are returned.
+    """
+    ideal_coeffs = ideal_coefficients(basis, coeffs)
+    key = _ideal_key(ideal_coeffs)
+    hit = _LIMIT_CYCLES.get(key)
+    if hit is None:
+        ideal = SlowFlow.from_system(ModalSystem.from_coefficients(ideal_coeffs))
+        steady = pumped_standing_wave(ideal)
+        w0 = None if steady is None else left_null_vector(ideal, steady)
+        hit = (ideal, steady, w0)
+        _LIMIT_CYCLES[key] = hit
+        while len(_LIMIT_CYCLES) > _LIMIT_CYCLE_CACHE_SIZE:
+            _LIMIT_CYCLES.popitem(last=False)
+    else:
+        _LIMIT_CYCLES.move_to_end(key)
+    ideal, steady, w0 = hit
+    return ideal, (None if steady is None else steady.copy()), (
+        None if w0 is None else w0.copy())
+
+
+def gyroscopic_scale_correction(basis: ReducedBasis, coeffs: ModalCoefficients) -> float:
+    """eta_eff/eta - 1 [1] of the pumped disk of ``coeffs`` (second order, docs/model.md
+    section 7): from the ideal disk's pumped standing wave; 0 without one."""
+    ideal, steady, w0 = ideal_limit_cycle(basis, coeffs)
+    return scale_factor_correction(ideal, steady, w0)
 
 
 def orbital_major(x: np.ndarray) -> float:

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -64,7 +64,8 @@ class SlowFlow:
         linear: omega L0 (4x4) [1/s].
         coriolis: L1 (4x4) [1 per rad of base rotation].
         cubic: omega N on the 20 monomials of :data:`MONOMIALS` (4x20) [1/s].
-        omega, eta, nu: as in :class:`ModalSystem`.
+        omega, nu: as in :class:`ModalSystem`.
+        eta: ``system.eta`` times the gyroscopic scale (:meth:`with_gyroscopic_scale`).
     """
 
     linear: np.ndarray
@@ -114,6 +115,15 @@ class SlowFlow:
                             ch, exact_psi) / (PSI_POINTS * system.nu)))
                     for ch in system.channels)))
         return flow
+
+    def with_gyroscopic_scale(self, factor: float) -> SlowFlow:
+        """The same flow with the Coriolis part (and ``eta``) times ``factor``: the
+        second-order scale factor eta_eff/eta of the pumped disk (docs/model.md section 7,
+        :mod:`~mrig_sim.dynamics.scale_factor`).  ``system`` (the full ODE) is unchanged."""
+        factor = float(factor)
+        if factor == 1.0:
+            return self
+        return replace(self, coriolis=self.coriolis * factor, eta=self.eta * factor)
 
     def __getstate__(self) -> dict:
         """Pickle without the compiled kernel (a closure; rebuilt on demand)."""

@@ -288,7 +288,9 @@ def summarize(res: RunResult, duration: float) -> dict:
         "drift_amplitude_rad_s": prediction.drift_amplitude,
         "paper_precession_rate_rad_s": paper,
         "analytic_law": "adler" if math.isfinite(prediction.drift_amplitude) else "eq4.7",
-        "analytic_linear_rate_rad_s": (coeffs.eta * seg["true_rate_rad_s"] if seg else math.nan),
+        "analytic_linear_rate_rad_s": (prediction.eta * seg["true_rate_rad_s"] if seg
+                                       else math.nan),
+        "scale_factor_correction": res.model.scale_factor_correction,
         "rate_segment": seg,
         "energy": float(res.energy[-1]),
         "quadrature": float(res.quadrature[-1]),
