@@ -229,6 +229,11 @@ def ideal_limit_cycle(basis: ReducedBasis, coeffs: ModalCoefficients
         None if w0 is None else w0.copy())
 
 
+def clear_limit_cycle_cache() -> None:
+    """Forget the cached limit cycles of :func:`ideal_limit_cycle` (benchmarks)."""
+    _LIMIT_CYCLES.clear()
+
+
 def gyroscopic_scale_correction(basis: ReducedBasis, coeffs: ModalCoefficients) -> float:
     """eta_eff/eta - 1 [1] of the pumped disk of ``coeffs`` (second order, docs/model.md
     section 7): from the ideal disk's pumped standing wave; 0 without one."""
