@@ -35,8 +35,8 @@ def ideal(tmp_path_factory):
 def test_ideal_disk_precesses_at_the_analytic_rate(ideal):
     """Ideal disk: the measured modal rate equals the analytic eta_eff Omega (the pumped
     wave's second-order scale factor, docs/model.md s. 7: c = 1.24e-5) to the 1e-6 the
-    dynamics tests established; the readout divides by the nominal eta, so the scale factor
-    is 1 + c, the drift c Omega and the angle error c times the angle turned."""
+    dynamics tests established; the readout is calibrated on eta_eff: scale factor 1, angle
+    error ~0."""
     rep = analyze(read_bag(ideal)).report
     segs = rep["segments"]
     assert [s["true_rate_rad_s"] for s in segs] == [0.0, 2.0, -3.0, 0.0, 0.7]
@@ -58,13 +58,12 @@ def test_ideal_disk_precesses_at_the_analytic_rate(ideal):
             assert abs(meas) < 1e-8 and s["scale_factor"] is None
         else:
             assert meas == pytest.approx(ana, rel=1e-6)
-            assert s["scale_factor"] == pytest.approx(1.0 + c, abs=1e-6)
-        assert abs(s["drift_rad_s"] - c * s["true_rate_rad_s"]) < 1e-6 * max(
-            1.0, abs(s["true_rate_rad_s"]))
+            assert s["scale_factor"] == pytest.approx(1.0, abs=1e-6)
+            # against the nominal eta the modal rate is 1 + c
+            assert meas / (eta * s["true_rate_rad_s"]) == pytest.approx(1.0 + c, abs=1e-6)
+        assert abs(s["drift_rad_s"]) < 1e-6 * max(1.0, abs(s["true_rate_rad_s"]))
         assert s["drift_deg_h"] == pytest.approx(s["drift_rad_s"] * RAD_S_TO_DEG_H)
-        turned = 2 * 0.5 * (s["t_end"] > 0.5) - 3 * 0.5 * (s["t_end"] > 1.0) + 0.7 * 0.5 * (
-            s["t_end"] > 2.0)
-        assert abs(s["angle_error_rad"] - c * turned) < 1e-6
+        assert abs(s["angle_error_rad"]) < 1e-6
         assert s["parameters"]["excitation.dc_voltage"] == 10.0
     summary = rep["summary"]
     assert summary["final_true_angle_rad"] == pytest.approx(2 * 0.5 - 3 * 0.5 + 0.7 * 0.5)
@@ -154,18 +153,14 @@ def test_parameter_epochs_split_segments(tmp_path):
     assert s0["parameters"]["excitation.dc_voltage"] == 10.0
     assert s1["parameters"]["excitation.dc_voltage"] == 11.0
     assert s2["parameters"]["defects.density_amplitude"] == 1e-6
-    # the ideal disk's drift is its second-order scale factor (docs/model.md s. 7) x 20 rad/s
-    assert abs(s1["drift_rad_s"] - 20.0 * s1["scale_factor_correction"]) < 1e-5
-    assert abs(s2["drift_rad_s"]) > 1e-2
+    assert abs(s1["drift_rad_s"]) < 1e-5 and abs(s2["drift_rad_s"]) > 1e-2
     assert rep["summary"]["epochs"] == 3
 
 
 def test_cli_json_plots_and_tolerances(ideal, tmp_path, capsys):
     plots = tmp_path / "plots"
     assert main(["analyze", str(ideal), "--json", "--plots", str(plots),
-                 # the ideal disk's second-order scale factor (1.24e-5, docs/model.md s. 7):
-                 # 7.7 deg/h at 3 rad/s, 3e-5 rad over the run (readout on the nominal eta)
-                 "--tolerance", "drift_deg_h=10", "--tolerance", "angle_error_rad=1e-4",
+                 "--tolerance", "drift_deg_h=1", "--tolerance", "angle_error_rad=1e-5",
                  "--tolerance", "precession_rel_error=1e-6"]) == 0
     rep = json.loads(capsys.readouterr().out)
     assert set(rep) == {"segments", "summary"}

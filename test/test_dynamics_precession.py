@@ -77,13 +77,13 @@ def test_default_configuration_sustains_a_precessing_standing_wave():
     assert res.status == "ok"
     assert res.major[-1] > 0.3 and abs(res.quadrature[-1]) < 1e-9
     # the pumped wave precesses at eta_eff Omega (second-order scale factor, docs/model.md
-    # s. 7, c = 1.24e-5 here); the readout divides by the nominal eta, so the angle output
-    # carries the same 1 + c (RK4: 1e-6)
+    # s. 7, c = 1.24e-5 here); the readout is calibrated on eta_eff, so the angle output is
+    # the true angle (RK4: 1e-6)
     c = res.model.scale_factor_correction
     assert 1e-5 < c < 1.5e-5
     assert res.summary["measured_precession_rate_rad_s"] == pytest.approx(
         res.model.coefficients.eta * (1.0 + c) * 10.0, rel=1e-6)
-    assert res.estimated_angle[-1] == pytest.approx(5.0 * (1.0 + c), rel=1e-6)
+    assert res.estimated_angle[-1] == pytest.approx(5.0, rel=1e-6)
 
 
 @pytest.mark.parametrize("updates", [

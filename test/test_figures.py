@@ -129,8 +129,10 @@ def test_measure_precession_ideal_and_locked():
     ideal = GyroModel.from_parameters(params)
     res = measure_precession(ideal, 10.0, settle=0.2, half_turns=1, max_window=2.0)
     assert res["status"] == "ok" and res["half_turns"] == 1
-    assert res["ratio"] == pytest.approx(1.0, abs=1e-9)       # ideal disk: exactly eta Omega
-    assert res["window_s"] == pytest.approx(math.pi / abs(ideal.coefficients.eta * 10.0),
+    # ideal disk: the modal rate over eta Omega is exactly 1 + c, the second-order scale
+    # factor the slow flow carries (docs/model.md s. 7)
+    assert res["ratio"] == pytest.approx(1.0 + ideal.scale_factor_correction, abs=1e-9)
+    assert res["window_s"] == pytest.approx(math.pi / abs(ideal.readout_eta * 10.0),
                                             rel=1e-6)
     defective = GyroModel.from_parameters(params.updated({"defects.density_amplitude": 3e-7}),
                                           basis=ideal.basis)

@@ -306,7 +306,7 @@ def segment_stats(data: BagData, seg: Segment, win: np.ndarray, model, true_ang:
 
     coeffs = model.coefficients
     prediction = model.precession_prediction
-    eta = float(coeffs.eta)
+    eta = float(model.readout_eta)          # the readout's (calibrated) eta_eff
     t = data.t[win]
     rates = data.true_rate[win]
     paper_each = free_precession_rate(coeffs, rates, data.major[win], data.quadrature[win])

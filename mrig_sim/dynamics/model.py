@@ -83,6 +83,12 @@ class GyroModel:
         a pumped standing wave; docs/model.md section 7)."""
         return self.flow.eta / self.coefficients.eta - 1.0
 
+    @property
+    def readout_eta(self) -> float:
+        """eta_eff = eta (1 + c): the gyroscopic coefficient the readout is calibrated on
+        (modal angle -> rotation angle), so that the ideal pumped disk reads the true angle."""
+        return float(self.flow.eta)
+
     @cached_property
     def precession_prediction(self) -> PrecessionPrediction:
         """Adler reduction of the defects on the pumped limit cycle (analytic, ~5 ms)."""

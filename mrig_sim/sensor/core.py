@@ -114,7 +114,7 @@ class GyroCore:
         self._model = model if model is not None else GyroModel.from_parameters(self._params)
         self._stepper = SlowFlowStepper(self._model.flow, self._model.initial_state(),
                                         self._model.max_step)
-        self._readout = GyroReadout(self._model.coefficients.eta,
+        self._readout = GyroReadout(self._model.readout_eta,
                                     self._model.coefficients.mode_number, self._stepper.state)
         self.time = 0.0
         self.true_angle = 0.0
@@ -156,7 +156,7 @@ class GyroCore:
             self._channel_noise.chain = self._pickoff
         else:
             self._channel_noise = ChannelNoise(self._pickoff, self._readout_rng)
-        eta2 = coeffs.eta ** 2
+        eta2 = self._model.readout_eta ** 2
         bb = self._diffusion @ self._diffusion.T
         self._thermal_coef = float(bb[2, 2]) / eta2        # closed form: sigma^2 / eta^2
         self._thermal_factor = 1.0                         # open-loop factor (refreshed)
@@ -241,8 +241,8 @@ class GyroCore:
         self._params, self._model = new, model
         self._stepper.set_flow(model.flow)
         self._stepper.max_step = model.max_step
-        if model.coefficients.eta != self._readout.eta:
-            self._readout.set_eta(model.coefficients.eta)
+        if model.readout_eta != self._readout.eta:
+            self._readout.set_eta(model.readout_eta)
         if new["seed"] != old["seed"]:
             self._seed_generators()
             self._channel_noise = ChannelNoise(self._pickoff, self._readout_rng)
@@ -289,7 +289,7 @@ class GyroCore:
 
     def sample(self) -> Sample:
         """The sensor output now (call after :meth:`advance`)."""
-        eta = self._model.coefficients.eta
+        eta = self._model.readout_eta
         rate = self._last_rate
         ideal = self._stepper.precession_rate(rate) / eta
         if not math.isfinite(ideal):

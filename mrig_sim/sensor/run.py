@@ -228,10 +228,9 @@ def _simulate_core(params: Mapping[str, object], profile: RateProfile, duration:
 def _result(gyro: GyroModel, profile: RateProfile, duration: float, t: np.ndarray,
             states: np.ndarray, true_angle: np.ndarray, true_rate: np.ndarray,
             status: str) -> RunResult:
-    coeffs = gyro.coefficients
     first = instantaneous_precession_rate(gyro.flow, states[0], float(true_rate[0]))
-    ro = readout_arrays(states, t, coeffs.eta, first / coeffs.eta if math.isfinite(first)
-                        else 0.0)
+    eta = gyro.readout_eta              # calibrated on eta_eff (docs/model.md section 7)
+    ro = readout_arrays(states, t, eta, first / eta if math.isfinite(first) else 0.0)
     res = RunResult(
         model=gyro, profile=profile, time=t, true_rate=true_rate, true_angle=true_angle,
         state=states, modal_angle=ro["theta"], major=ro["r"], quadrature=ro["q"],

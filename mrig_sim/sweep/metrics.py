@@ -91,7 +91,7 @@ def _output_rate(params: Mapping[str, object], profile: RateProfile, protocol: P
         m.worsen("error", f"rate profile {profile.spec!r} has no constant-rate segment to "
                           f"measure drift and scale factor on")
         return math.nan, math.nan
-    eta = res.model.coefficients.eta
+    eta = res.model.readout_eta
     return res.summary["measured_precession_rate_rad_s"] / eta, float(seg["true_rate_rad_s"])
 
 
