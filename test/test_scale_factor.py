@@ -95,7 +95,7 @@ def test_full_ode_precesses_at_eta_eff(table1_basis):
     # scaled problem (e P1 = 8e-3, 1/Q = 2e-3: the Table 1 ratio 1/Q / (e P1) ~ 0.2), from the
     # full ODE's own periodic orbit, Omega/omega = 1e-3, 4000 tau (~20 s).  Switching the rate
     # on leaves a transient that relaxes at 1/Q (quadrature) and 1/(2Q): measured from the
-    # second half of the run it biases the rate by 2e-3 of c (4e-3 over the last three
+    # second half of the run it biases the rate by 2e-3 of c (1e-2 over the last three
     # quarters, 5e-4 over the last quarter); DOP853 at rtol 1e-10: < 1e-7 of the rate.
     # Tolerance 1 % of c; the first-order value (c = 0) is 100 % off.
     eps = 8e-3
