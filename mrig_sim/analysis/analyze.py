@@ -38,7 +38,8 @@ tens of ms, while segments are normally seconds long):
   window on the recorded r, q (``resonator/orbit``): the free-oscillation law of the paper,
   kept for the comparison (it does not hold under the pump);
 * ``drift_rad_s`` = measured / eta - Omega: the error of the rate output in input-rate terms
-  (modal -> input: divide by eta), ``drift_deg_h`` the same in deg/h;
+  (modal -> input: divide by eta; here and below eta is the readout's calibrated eta_eff,
+  ``GyroModel.readout_eta``), ``drift_deg_h`` the same in deg/h;
   ``analytic_drift_rad_s`` = (analytic - eta Omega) / eta and ``unexplained_drift_rad_s`` =
   (measured - analytic) / eta (what the prediction does not explain);
 * ``scale_factor`` = (measured / eta) / Omega (1 for a perfect gyro; null at Omega = 0);
