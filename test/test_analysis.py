@@ -39,9 +39,10 @@ def ideal(tmp_path_factory):
 
 
 def test_ideal_disk_precesses_at_the_analytic_rate(ideal):
-    """Ideal disk: the measured modal rate equals eq. (4.7) on the recorded r, q -- which is
-    eta * Omega, the pumped wave having q = 0 -- to the 1e-6 the dynamics tests established;
-    scale factor 1, angle error ~0."""
+    """Ideal disk: the measured modal rate equals the analytic eta_eff Omega (the pumped
+    wave's second-order scale factor, docs/model.md s. 7: c = 1.24e-5) to the 1e-6 the
+    dynamics tests established; the readout is calibrated on eta_eff: scale factor 1, angle
+    error ~0."""
     rep = analyze(read_bag(ideal)).report
     segs = rep["segments"]
     assert [s["true_rate_rad_s"] for s in segs] == [0.0, 2.0, -3.0, 0.0, 0.7]
@@ -52,7 +53,10 @@ def test_ideal_disk_precesses_at_the_analytic_rate(ideal):
     for s in segs:
         assert SEGMENT_KEYS <= set(s)
         meas, ana = s["measured_precession_rate_rad_s"], s["analytic_precession_rate_rad_s"]
-        assert s["analytic_linear_rate_rad_s"] == eta * s["true_rate_rad_s"]
+        c = s["scale_factor_correction"]
+        assert 1e-5 < c < 1.5e-5
+        assert s["analytic_linear_rate_rad_s"] == pytest.approx(
+            eta * (1.0 + c) * s["true_rate_rad_s"], rel=1e-15, abs=1e-300)
         assert abs(s["analytic_nonlinear_rate_rad_s"]) < 1e-9
         if s["true_rate_rad_s"] == 0.0:
             # after a rate step the orbit's small q (~ eta Omega / relaxation rate) relaxes and
@@ -61,6 +65,8 @@ def test_ideal_disk_precesses_at_the_analytic_rate(ideal):
         else:
             assert meas == pytest.approx(ana, rel=1e-6)
             assert s["scale_factor"] == pytest.approx(1.0, abs=1e-6)
+            # against the nominal eta the modal rate is 1 + c
+            assert meas / (eta * s["true_rate_rad_s"]) == pytest.approx(1.0 + c, abs=1e-6)
         assert abs(s["drift_rad_s"]) < 1e-6 * max(1.0, abs(s["true_rate_rad_s"]))
         assert s["drift_deg_h"] == pytest.approx(s["drift_rad_s"] * RAD_S_TO_DEG_H)
         assert abs(s["angle_error_rad"]) < 1e-6

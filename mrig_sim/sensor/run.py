@@ -228,10 +228,9 @@ def _simulate_core(params: Mapping[str, object], profile: RateProfile, duration:
 def _result(gyro: GyroModel, profile: RateProfile, duration: float, t: np.ndarray,
             states: np.ndarray, true_angle: np.ndarray, true_rate: np.ndarray,
             status: str) -> RunResult:
-    coeffs = gyro.coefficients
     first = instantaneous_precession_rate(gyro.flow, states[0], float(true_rate[0]))
-    ro = readout_arrays(states, t, coeffs.eta, first / coeffs.eta if math.isfinite(first)
-                        else 0.0)
+    eta = gyro.readout_eta              # calibrated on eta_eff (docs/model.md section 7)
+    ro = readout_arrays(states, t, eta, first / eta if math.isfinite(first) else 0.0)
     res = RunResult(
         model=gyro, profile=profile, time=t, true_rate=true_rate, true_angle=true_angle,
         state=states, modal_angle=ro["theta"], major=ro["r"], quadrature=ro["q"],
@@ -288,7 +287,9 @@ def summarize(res: RunResult, duration: float) -> dict:
         "drift_amplitude_rad_s": prediction.drift_amplitude,
         "paper_precession_rate_rad_s": paper,
         "analytic_law": "adler" if math.isfinite(prediction.drift_amplitude) else "eq4.7",
-        "analytic_linear_rate_rad_s": (coeffs.eta * seg["true_rate_rad_s"] if seg else math.nan),
+        "analytic_linear_rate_rad_s": (prediction.eta * seg["true_rate_rad_s"] if seg
+                                       else math.nan),
+        "scale_factor_correction": res.model.scale_factor_correction,
         "rate_segment": seg,
         "energy": float(res.energy[-1]),
         "quadrature": float(res.quadrature[-1]),
