@@ -136,20 +136,7 @@ class SlowFlow:
         None for the quartic model (the stepper compiles the polynomial itself)."""
         if self.exact is None:
             return None
-        ex = self.exact
-
-        def cleaned(arr: np.ndarray) -> np.ndarray:
-            # as the stepper's compiled polynomial: coefficients below 1e-11 of the largest
-            # of their kind are quadrature round-off of exact zeros (e.g. C-S couplings that
-            # the symmetry forbids) and are dropped
-            out = np.array(arr, dtype=float)
-            out[np.abs(out) <= 1e-11 * max(float(np.max(np.abs(out))), 1e-300)] = 0.0
-            return np.ascontiguousarray(out)
-
-        coef = pack_coefficients(cleaned(self.linear), cleaned(self.coriolis),
-                                 cleaned(self.cubic), cleaned(ex.mass_inverse),
-                                 cleaned(ex.hessian), ex.gap, ex.cos_psi, ex.sin_psi,
-                                 ex.weight, ex.channels)
+        coef = self.exact_coefficients()
         kernel = exact_flow_rhs
 
         def rhs(x0: float, x1: float, x2: float, x3: float, rate: float):
@@ -158,6 +145,30 @@ class SlowFlow:
         rhs(0.0, 0.0, 0.0, 0.0, 0.0)    # load the compiled kernel now (first call per process
         #                                 ~0.3 s: at model build, not in the first node step)
         return rhs
+
+    def exact_coefficients(self) -> np.ndarray:
+        """The packed vector of :func:`~mrig_sim.dynamics.exact_electrostatics.exact_flow_rhs`
+        (cached): as the stepper's compiled polynomial, coefficients below 1e-11 of the
+        largest of their kind are quadrature round-off of exact zeros (e.g. C-S couplings that
+        the symmetry forbids) and are dropped."""
+        if "_exact_coef" not in self.__dict__:
+            from .terms import cleaned  # noqa: PLC0415 - terms imports exact_electrostatics
+
+            ex = self.exact
+            self.__dict__["_exact_coef"] = pack_coefficients(
+                cleaned(self.linear), cleaned(self.coriolis), cleaned(self.cubic),
+                cleaned(ex.mass_inverse), cleaned(ex.hessian), ex.gap, ex.cos_psi,
+                ex.sin_psi, ex.weight, ex.channels)
+        return self.__dict__["_exact_coef"]
+
+    def packed(self) -> np.ndarray:
+        """The packed coefficient vector of the compiled kernel (cached,
+        :func:`mrig_sim.dynamics.terms.pack_flow`)."""
+        if "_packed" not in self.__dict__:
+            from .terms import pack_flow  # noqa: PLC0415
+
+            self.__dict__["_packed"] = pack_flow(self)
+        return self.__dict__["_packed"]
 
     def rhs(self, x: np.ndarray, rate: float) -> np.ndarray:
         """dx/dt [1/s] at state x for the base rate ``rate`` [rad/s]."""

@@ -25,6 +25,12 @@ most N sub-steps of the planned length; if the step needs more, only the first `
 of it are integrated, the rest is skipped (the state stands still over it, like a clamped clock
 jump), :attr:`time` still advances by the whole ``dt``, the step returns ``overrun`` (the
 status stays ``ok``) and :attr:`overruns` / :attr:`skipped_time` count it.
+
+Paths: :meth:`SlowFlowStepper.step` runs the numba kernel
+(:func:`mrig_sim.dynamics.kernel.integrate_step`, the same arithmetic on the same random
+numbers, bit-identical: ``test/test_kernel.py``) unless ``use_kernel=False`` or a feature of
+the flow is not in the kernel (:func:`kernel_unsupported`); then it runs the pure-Python
+reference loop below and says so once (a warning naming the reason; :attr:`path`).
 """
 
 from __future__ import annotations
@@ -33,9 +39,13 @@ import math
 
 import numpy as np
 
+import warnings
+
+from . import kernel as _kernel
 from .errors import NonFiniteInputError
 from .orbital import rim_amplitude
 from .slow_flow import MONOMIALS, SlowFlow
+from .terms import stiffness
 
 #: sub-step bound as a fraction of 1/rho (RK4 local error ~ (h rho)^5 / 120)
 STABILITY_FRACTION = 0.5
@@ -81,24 +91,109 @@ def compile_rhs(flow: SlowFlow):
     return namespace["rhs"]
 
 
+_NO_FIELD = np.zeros(0)
+_NO_DIFFUSION = np.zeros((4, 4))
+_NO_NORMALS = np.zeros((0, 4))
+
+
+def kernel_unsupported(flow: SlowFlow) -> str | None:
+    """Why the compiled kernel cannot integrate ``flow`` (None: it can).
+
+    A term the kernel does not have yet (e.g. control loops before they are added at the
+    seam of :func:`mrig_sim.dynamics.terms.flow_rhs`) is named here, so the stepper falls
+    back to the reference instead of giving a wrong result.
+    """
+    for name in ("control",):
+        if getattr(flow, name, None) is not None:
+            return f"the flow has '{name}' terms, which the compiled kernel does not have"
+    return None
+
+
 class SlowFlowStepper:
     """Deterministic fixed-step RK4 integrator of the slow flow (see module docstring)."""
 
-    def __init__(self, flow: SlowFlow, state: np.ndarray, max_step: float = 2.5e-4) -> None:
+    def __init__(self, flow: SlowFlow, state: np.ndarray, max_step: float = 2.5e-4,
+                 use_kernel: bool = True) -> None:
         self._flow = flow
         self._rhs = compile_rhs(flow)
         self.max_step = float(max_step)
         self._rho_key: tuple[float, float] | None = None
         self._rho = 0.0
-        self.time = 0.0
-        self.status = "ok"
-        self.substeps = 0
-        self.overruns = 0           # steps cut short by max_substeps
-        self.skipped_time = 0.0     # seconds of those steps that were not integrated
+        #: [time, substeps, overruns, skipped_time, status (0 ok, 1 contact)], kernel-shared
+        self._counters = np.zeros(5)
         self._x = self._checked_state(state)
+        self._xa = np.array(self._x)
+        self._cache = np.zeros(4)           # the kernel's sub-step bound cache
         self._diffusion: np.ndarray | None = None      # SDE noise (set_diffusion)
         self._noise_rng: np.random.Generator | None = None
         self._mult = None                               # multiplicative noise (set_multiplicative)
+        self._want_kernel = bool(use_kernel)
+        self._warned = False
+        self._select_path()
+
+    # -- counters (one array, shared with the kernel) ----------------------------------------
+    @property
+    def time(self) -> float:
+        """Simulated time [s]."""
+        return float(self._counters[0])
+
+    @time.setter
+    def time(self, value: float) -> None:
+        self._counters[0] = value
+
+    @property
+    def substeps(self) -> int:
+        """RK4 sub-steps integrated so far."""
+        return int(self._counters[1])
+
+    @substeps.setter
+    def substeps(self, value: int) -> None:
+        self._counters[1] = value
+
+    @property
+    def overruns(self) -> int:
+        """Steps cut short by max_substeps."""
+        return int(self._counters[2])
+
+    @overruns.setter
+    def overruns(self, value: int) -> None:
+        self._counters[2] = value
+
+    @property
+    def skipped_time(self) -> float:
+        """Seconds of the cut steps that were not integrated [s]."""
+        return float(self._counters[3])
+
+    @skipped_time.setter
+    def skipped_time(self, value: float) -> None:
+        self._counters[3] = value
+
+    @property
+    def status(self) -> str:
+        """``ok`` or ``contact``."""
+        return "contact" if self._counters[4] == 1.0 else "ok"
+
+    @status.setter
+    def status(self, value: str) -> None:
+        self._counters[4] = 1.0 if value == "contact" else 0.0
+
+    @property
+    def path(self) -> str:
+        """``kernel`` or ``reference (<reason>)``: which integrator :meth:`step` runs."""
+        return "kernel" if self._use_kernel else f"reference ({self._why_reference})"
+
+    def _select_path(self) -> None:
+        reason = None if self._want_kernel else "use_kernel=False"
+        if reason is None:
+            reason = kernel_unsupported(self._flow)
+            if reason is None and self._mult is not None:
+                reason = kernel_unsupported(self._mult[3])
+            if reason is not None and not self._warned:
+                warnings.warn(f"SlowFlowStepper: the pure-Python reference integrates this "
+                              f"flow ({reason})", RuntimeWarning, stacklevel=3)
+                self._warned = True
+        self._use_kernel = reason is None
+        self._why_reference = reason or ""
 
     @staticmethod
     def _checked_state(state: np.ndarray) -> tuple[float, float, float, float]:
@@ -125,7 +220,9 @@ class SlowFlowStepper:
         """Swap in the vector field of new parameters (takes effect at the next step)."""
         self._rhs = compile_rhs(flow)
         self._rho_key = None
+        self._cache[0] = 0.0
         self._flow = flow
+        self._select_path()
 
     def set_diffusion(self, diffusion: np.ndarray | None,
                       rng: np.random.Generator | None = None) -> None:
@@ -136,6 +233,7 @@ class SlowFlowStepper:
         if rng is None:
             raise ValueError("a diffusion needs a random generator (seeded)")
         self._diffusion = np.array(diffusion, dtype=float).reshape(4, 4)
+        self._diffusion_t = np.ascontiguousarray(self._diffusion.T)
         self._noise_rng = rng
         self._scaled_key = None
 
@@ -149,21 +247,32 @@ class SlowFlowStepper:
             return
         if rng is None:
             raise ValueError("multiplicative noise needs a random generator (seeded)")
-        self._mult = (compile_rhs(sensitivity), float(sigma), rng)
+        self._mult = (compile_rhs(sensitivity), float(sigma), rng, sensitivity)
+        self._select_path()
 
     def _noise_increments(self, count: int, h: float) -> list[list[float]] | None:
-        """B sqrt(h) z for ``count`` sub-steps of length h [s] (None without noise)."""
+        """B sqrt(h) z for ``count`` sub-steps of length h [s] (None without noise): the
+        normals z drawn as a (count, 4) block, ``w_j = sum_k z_k (B^T sqrt h)_kj`` summed
+        left to right in Python (the kernel's order; no BLAS, so the same bits)."""
         if self._diffusion is None:
             return None
         if self._scaled_key != h:
-            self._scaled, self._scaled_key = self._diffusion.T * math.sqrt(h), h
-        return (self._noise_rng.standard_normal((count, 4)) @ self._scaled).tolist()
+            self._scaled, self._scaled_key = (self._diffusion_t * math.sqrt(h)).tolist(), h
+        (s00, s01, s02, s03), (s10, s11, s12, s13), (s20, s21, s22, s23), (
+            s30, s31, s32, s33) = self._scaled
+        return [[z0 * s00 + z1 * s10 + z2 * s20 + z3 * s30,
+                 z0 * s01 + z1 * s11 + z2 * s21 + z3 * s31,
+                 z0 * s02 + z1 * s12 + z2 * s22 + z3 * s32,
+                 z0 * s03 + z1 * s13 + z2 * s23 + z3 * s33]
+                for z0, z1, z2, z3 in self._noise_rng.standard_normal((count, 4)).tolist()]
 
     def reset(self, state: np.ndarray, time: float | None = None) -> None:
         """New state (and optionally time); clears a ``contact`` status."""
         self._x = self._checked_state(state)
+        self._xa[:] = self._x
         self.status = "ok"
         self._rho_key = None
+        self._cache[0] = 0.0
         if time is not None:
             self.time = float(time)
 
@@ -178,8 +287,8 @@ class SlowFlowStepper:
         key = self._rho_key
         if (key is None or abs(amp2 - key[0]) > 0.1 * max(key[0], 1e-12)
                 or abs(abs(rate) - key[1]) > 0.1 * max(key[1], 1.0)):
-            jac = self._flow.jacobian(np.array(self._x), rate)
-            self._rho = 1.25 * float(np.linalg.norm(jac, 2))
+            # the kernel's own function (numba: the same bits on both paths)
+            self._rho = float(stiffness(*self._x, rate, self._flow.packed()))
             self._rho_key = (amp2, abs(rate))
         rho = self._rho
         return min(self.max_step, STABILITY_FRACTION / rho) if rho > 0 else self.max_step
@@ -200,6 +309,8 @@ class SlowFlowStepper:
                                       f"rate={rate!r}, rate_end={r_end!r}")
         if dt < 0.0:
             raise ValueError(f"dt must be >= 0, got {dt!r}")
+        if self._use_kernel:
+            return self._kernel_step(dt, rate, r_end, max_substeps)
         if self.status == "contact" or dt == 0.0:
             self.time += dt
             return self.status
@@ -254,12 +365,14 @@ class SlowFlowStepper:
                 if not at_gap:
                     continue
                 self._x = (x0, x1, x2, x3)
+                self._xa[:] = self._x
                 self.time += (i + 1) * h
                 self.status = "contact"
                 self.substeps += i + 1
                 return self.status
             x0, x1, x2, x3 = y0, y1, y2, y3
         self._x = (x0, x1, x2, x3)
+        self._xa[:] = self._x
         self.time += dt
         self.substeps += count
         if skipped > 0.0:
@@ -267,6 +380,35 @@ class SlowFlowStepper:
             self.skipped_time += skipped
             return "overrun"
         return self.status
+
+    def _kernel_step(self, dt: float, rate: float, r_end: float,
+                     max_substeps: int | None) -> str:
+        """:meth:`step` by the kernel: plan (numba), the normals drawn here with numpy as the
+        reference draws them, the sub-steps (numba)."""
+        counters = self._counters
+        if counters[4] == 1.0 or dt == 0.0:
+            counters[0] += dt
+            return self.status
+        coef = self._flow.packed()
+        count, h, skipped = _kernel.plan_step(self._xa, self._cache, coef, self.max_step, dt,
+                                              rate, r_end,
+                                              -1 if max_substeps is None else int(max_substeps))
+        if count == 0:
+            raise NonFiniteInputError(f"the slow flow's stiffness is not finite at {self._x}")
+        diff, mult = self._diffusion, self._mult
+        if diff is None:
+            diff_t, z = _NO_DIFFUSION, _NO_NORMALS
+        else:
+            diff_t, z = self._diffusion_t, self._noise_rng.standard_normal((count, 4))
+        if mult is None:
+            gcoef, dws = _NO_FIELD, _NO_FIELD
+        else:
+            gcoef, dws = mult[3].packed(), mult[1] * math.sqrt(h) * mult[2].standard_normal(count)
+        code = _kernel.run_substeps(self._xa, self._cache, counters, coef, gcoef, count, h,
+                                    skipped, dt, rate, r_end, diff_t, z, dws)
+        xa = self._xa
+        self._x = (float(xa[0]), float(xa[1]), float(xa[2]), float(xa[3]))
+        return ("ok", "contact", "overrun")[code]
 
     def _refined_substep(self, x: tuple[float, float, float, float], h: float, r0: float,
                          slope: float) -> tuple[tuple[float, float, float, float], bool]:
