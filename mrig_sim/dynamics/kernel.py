@@ -116,21 +116,24 @@ def substep_length(x, cache, rate, coef, max_step):
 
 @numba.njit(cache=True, fastmath=False)
 def plan_step(x, cache, coef, max_step, dt, rate, rate_end, max_substeps):
-    """(count, h, skipped) of a step of ``dt`` [s] (count 0: no finite sub-step; see
+    """(count, h, skipped) of a step of ``dt`` [s] (count -1: no finite sub-step; see
     :func:`integrate_step`)."""
     h_max = substep_length(x, cache, max(abs(rate), abs(rate_end)), coef, max_step)
     capped = max_substeps >= 0
     if h_max > 0.0:
-        count = max(1, int(math.ceil(dt / h_max - 1e-9)))
+        planned = max(1.0, np.ceil(dt / h_max - 1e-9))     # float: may exceed int64
     elif capped:
-        count = max_substeps + 1
+        planned = math.inf
     else:
-        return 0, 0.0, 0.0
+        return -1, 0.0, 0.0
+    if capped and planned > max_substeps:
+        count, h = max_substeps, h_max
+        return count, h, dt - count * h
+    if planned > 2.0 ** 62:         # uncapped and unbounded: refuse rather than loop forever
+        return -1, 0.0, 0.0
+    count = int(planned)
     h = dt / count
     skipped = 0.0
-    if capped and count > max_substeps:
-        count, h = max_substeps, h_max
-        skipped = dt - count * h
     return count, h, skipped
 
 
@@ -208,7 +211,7 @@ def integrate_step(x, cache, counters, coef, gcoef, max_step, dt, rate, rate_end
         counters[0] += dt
         return int(counters[4])
     count, h, skipped = plan_step(x, cache, coef, max_step, dt, rate, rate_end, max_substeps)
-    if count == 0:
+    if count < 0:
         return NO_STEP
     thermal = False
     for k in range(4):

@@ -393,7 +393,7 @@ class SlowFlowStepper:
         count, h, skipped = _kernel.plan_step(self._xa, self._cache, coef, self.max_step, dt,
                                               rate, r_end,
                                               -1 if max_substeps is None else int(max_substeps))
-        if count == 0:
+        if count < 0:
             raise NonFiniteInputError(f"the slow flow's stiffness is not finite at {self._x}")
         diff, mult = self._diffusion, self._mult
         if diff is None:
