@@ -160,3 +160,38 @@ def test_ensemble_runs_are_independent_and_seeded():
             ref.append(st.state)
     assert np.array_equal(ens.states[3], np.array(ref))
     assert list(ens.status) == ["ok"] * 4
+
+
+@pytest.mark.parametrize("extra", [{}, {"electrostatics.model": "quartic", **DEFECTS, **VOLTAGE},
+                                   {"excitation.voltage_noise_density": 1e-4, **TRIMS}],
+                         ids=["default-noise", "quartic-defects-voltage", "exact-trims-voltage"])
+def test_batch_run_in_one_call_is_simulate_bit_for_bit(extra):
+    from mrig_sim.sensor.batch_kernel import integrate_run
+    from mrig_sim.sensor.profiles import parse_profile
+    from mrig_sim.sensor.run import simulate
+
+    params = ParameterSet({"seed": 11, **extra})
+    profile = parse_profile("steps:0@0,1@0.05,-0.5@0.12")      # breakpoints inside intervals
+    sim = simulate(params, profile, 0.2, 300.0)
+    fast = integrate_run(params, profile, 0.2, 300.0)
+    assert np.array_equal(sim.time, fast.time)
+    assert np.array_equal(sim.state, fast.state)
+    assert fast.status == "ok" and fast.substeps > 0
+
+
+def test_run_ensemble_example():
+    """The Monte Carlo use: 6 parameter sets (AC voltage, seed) in one call."""
+    from mrig_sim.sensor.batch_kernel import integrate_run, run_ensemble
+    from mrig_sim.sensor.profiles import parse_profile
+
+    profile = parse_profile("constant:0.5")
+    sets = [{"excitation.ac_voltage": v, "seed": s, **NOISE_OFF} for v in (3.8, 4.0, 4.2)
+            for s in (1, 2)]
+    ens = run_ensemble(sets, profile, 0.1, 200.0)
+    assert ens.states.shape == (6, 21, 4) and ens.status == ("ok",) * 6
+    # noise off: each run equals its single-run batch (the seed does not matter then)
+    for i, p in enumerate(sets):
+        assert np.array_equal(ens.states[i], integrate_run(p, profile, 0.1, 200.0).state)
+    assert np.array_equal(ens.states[0], ens.states[1])
+    amp = np.linalg.norm(ens.states[:, -1], axis=1)
+    assert amp[4] > amp[0]           # a stronger pump, a larger orbit (monotone in V_ac)
