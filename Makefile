@@ -1,6 +1,7 @@
 # mrig_sim developer entry points. Quick start: `make demo`, `make test`.
 #
-#   make setup   create .venv (if missing) and install requirements + this package (editable)
+#   make setup   create .venv (if missing), install requirements + this package (editable),
+#                and warm numba's cache of the compiled kernels (python -m mrig_sim.dynamics.warm)
 #   make demo    run the main job ($(DEMO_CMD)) in a loopback-only network namespace
 #   make test    ruff + the whole pytest suite in a loopback-only network namespace
 #   make lint    ruff check .
@@ -29,6 +30,7 @@ help:
 	@sed -n 's/^#   make /make /p' $(firstword $(MAKEFILE_LIST))
 
 setup: $(STAMP) share-links
+	@$(VBIN)/python -m mrig_sim.dynamics.warm
 
 # Re-run pip only when the requirements or the packaging files change.
 $(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg package.xml
