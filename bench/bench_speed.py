@@ -14,6 +14,9 @@ Rows:
   ``--csv``) plus writing its output columns as ``.npz``;
 * ``simulate --out``: :func:`mrig_sim.recording.batch.write_batch_bag` (Imu 1 kHz,
   resonator/* at 100 Hz, angular_rate 1 kHz, diagnostics 1 Hz);
+* ``kernel, whole run in one call``: :func:`mrig_sim.sensor.batch_kernel.integrate_run`, the
+  slow states of the same run (bit-identical to the no-bag run's states) in one compiled
+  call, without the readout chain;
 * ``output path alone``: the same messages (numpy rows -> CDR payloads -> rosbags' writer) for
   precomputed values, without the model;
 * ``imusim`` (peer): ``bench/peer_imusim.py`` in ``bench/.venv-peer`` (``make bench-peer``);
@@ -54,6 +57,14 @@ def _no_bag(duration: float, tmp: Path) -> float:
     start = time.perf_counter()
     res = simulate(ParameterSet(PARAMS), parse_profile(PROFILE), duration, 1000.0)
     np.savez(tmp / "run.npz", **dict(zip(res.CSV_COLUMNS, res.csv_rows().T, strict=True)))
+    return time.perf_counter() - start
+
+
+def _kernel_run(duration: float) -> float:
+    from mrig_sim.sensor.batch_kernel import integrate_run  # noqa: PLC0415
+
+    start = time.perf_counter()
+    integrate_run(ParameterSet(PARAMS), parse_profile(PROFILE), duration, 1000.0)
     return time.perf_counter() - start
 
 
@@ -127,6 +138,8 @@ def main(argv=None) -> int:
         tmp = Path(tmpdir)
         _no_bag(1.0, tmp)                    # imports and caches, not timed
         t_plain = _no_bag(d, tmp)
+        _kernel_run(1.0)                     # numba cache load, not timed
+        t_kernel = _kernel_run(d)
         t_bag, n_msgs, n_bytes = _bag(d, tmp)
         t_out, n_out = _output_only(d, tmp)
     peer = _peer(d)
@@ -138,6 +151,9 @@ def main(argv=None) -> int:
                  f"target 300x: ratio {f_bag / 300:.3f}"))
     rows.append(("  bag run / no-bag run (wall)", f"{t_bag / t_plain:8.2f}",
                  "(the bag run steps GyroCore per sample; the no-bag run reads out vectorised)"))
+    rows.append(("kernel, whole run in one call (states only)", f"{d / t_kernel:8.1f}x real "
+                 f"time ({t_kernel:.2f} s)", f"{100 * t_kernel / t_plain:.0f} % of the no-bag "
+                 f"run's wall (the rest: GyroCore.sample per sample, Python)"))
     rows.append(("output path alone (rows -> CDR -> rosbags)",
                  f"{n_out / t_out / 1e3:8.1f} k msgs/s ({d / t_out:.0f}x real time)",
                  f"{100 * t_out / t_bag:.0f} % of the bag run's wall"))
@@ -149,6 +165,8 @@ def main(argv=None) -> int:
                      f"{f_plain / f_peer / 10:.3f}"))
         rows.append(("  bag / imusim", f"{f_bag / f_peer:8.2f}", f"ratio to 10: "
                      f"{f_bag / f_peer / 10:.3f}"))
+        rows.append(("  kernel whole run / imusim", f"{d / t_kernel / f_peer:8.2f}",
+                     f"ratio to 10: {d / t_kernel / f_peer / 10:.3f}"))
     else:
         rows.append(("imusim (peer)", peer, ""))
     if not args.no_node:
