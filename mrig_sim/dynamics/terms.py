@@ -12,7 +12,7 @@ coefficient vector (no Python objects, so a parameter change is new data, never 
 * :func:`flow_rhs`: the sum the integrator calls.  A new term (e.g. the control loops'
   ``control_derivatives(...)``, a pure numba-compatible function of floats/arrays) is added
   at the marked call site in :func:`flow_rhs` with its coefficients appended to the packed
-  vector (:func:`pack_flow`); nothing else in the kernel changes (docs/model.md section 8.2).
+  vector (:func:`pack_flow`); nothing else in the kernel changes (docs/model.md section 8.3).
   A term with a state of its own (an integrator of a loop) extends the state the kernel
   carries in the same place.
 
@@ -106,7 +106,7 @@ def flow_rhs(x0: float, x1: float, x2: float, x3: float, rate: float,
         d0, d1, d2, d3 = polynomial_rhs(x0, x1, x2, x3, rate, body)
     else:
         d0, d1, d2, d3 = exact_flow_rhs(x0, x1, x2, x3, rate, body)
-    # ---- ONE PLACE for new terms (docs/model.md 8.2): add e.g.
+    # ---- ONE PLACE for new terms (docs/model.md 8.3): add e.g.
     #      c0, c1, c2, c3 = control_derivatives(x0, x1, x2, x3, rate, <its coefficients>)
     #      d0 += c0; ...   (its coefficients appended to the packed vector by pack_flow)
     return d0, d1, d2, d3
