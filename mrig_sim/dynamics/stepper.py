@@ -36,10 +36,10 @@ reference loop below and says so once (a warning naming the reason; :attr:`path`
 from __future__ import annotations
 
 import math
+import os
+import warnings
 
 import numpy as np
-
-import warnings
 
 from . import kernel as _kernel
 from .errors import NonFiniteInputError
@@ -113,7 +113,10 @@ class SlowFlowStepper:
     """Deterministic fixed-step RK4 integrator of the slow flow (see module docstring)."""
 
     def __init__(self, flow: SlowFlow, state: np.ndarray, max_step: float = 2.5e-4,
-                 use_kernel: bool = True) -> None:
+                 use_kernel: bool | None = None) -> None:
+        """``use_kernel`` None: the kernel unless the environment sets
+        ``MRIG_SIM_STEPPER=reference`` (a switch to compare the two paths in a whole
+        program, e.g. the node)."""
         self._flow = flow
         self._rhs = compile_rhs(flow)
         self.max_step = float(max_step)
@@ -127,6 +130,8 @@ class SlowFlowStepper:
         self._diffusion: np.ndarray | None = None      # SDE noise (set_diffusion)
         self._noise_rng: np.random.Generator | None = None
         self._mult = None                               # multiplicative noise (set_multiplicative)
+        if use_kernel is None:
+            use_kernel = os.environ.get("MRIG_SIM_STEPPER", "kernel") != "reference"
         self._want_kernel = bool(use_kernel)
         self._warned = False
         self._select_path()

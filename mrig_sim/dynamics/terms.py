@@ -133,10 +133,12 @@ def flow_jacobian(x: np.ndarray, rate: float, coef: np.ndarray) -> np.ndarray:
 @numba.njit(cache=True, fastmath=False)
 def stiffness(x0: float, x1: float, x2: float, x3: float, rate: float,
               coef: np.ndarray) -> float:
-    """rho = 1.25 ||J||_2 [1/s] at the state (the stepper's sub-step bound; NaN if not finite)."""
+    """rho = 1.25 ||J||_2 [1/s] at the state (the stepper's sub-step bound).  NaN when J is not
+    finite (e.g. a difference quotient across the gap): the stepper then uses max_step, as
+    it did with numpy's norm of a non-finite J, and the contact check decides."""
     jac = flow_jacobian(np.array([x0, x1, x2, x3]), rate, coef)
     for r in range(4):
         for k in range(4):
             if not math.isfinite(jac[r, k]):
-                return math.inf
+                return math.nan
     return 1.25 * np.linalg.norm(jac, 2)
