@@ -7,6 +7,10 @@ writable.  For a read-only install (a system prefix, a container image) :func:`c
 sets ``NUMBA_CACHE_DIR`` to ``$XDG_CACHE_HOME/mrig_sim/numba`` (default
 ``~/.cache/mrig_sim/numba``), unless the user set ``NUMBA_CACHE_DIR`` already.  If that is
 not writable either, the kernels are compiled in every process (slow start, same results).
+
+Development note: numba keys a cached function on its own source file only.  After editing
+``terms.py`` or ``exact_electrostatics.py`` also touch ``kernel.py`` (or delete
+``mrig_sim/dynamics/__pycache__/*.nb*``) so that the kernels that inline them recompile.
 """
 
 from __future__ import annotations
