@@ -110,6 +110,17 @@ mrig_gyro:
       bandwidth: 100.0  # [Hz] (0, 100000]
       # full scale of the rate output; larger values are clipped
       output_range: 100.0  # [rad/s] (0, 10000]
+    control:
+      # 'open_loop': the paper's device (pump only); 'whole_angle': amplitude loop on the pump depth and quadrature loop on the 2n-harmonic group DC voltages
+      mode: 'open_loop'  # one of 'open_loop', 'whole_angle'
+      # major semi-axis r held by the amplitude loop (fraction of the gap)
+      amplitude_setpoint: 0.4  # [-] (0, 0.9]
+      # integral rate k_A of the amplitude loop (its closed-loop rate at low gain; stable below the limit of docs/model.md 17.3)
+      amplitude_gain: 100.0  # [1/s] [0, 100000]
+      # integral rate k_Q of the quadrature loop (stable for k_Q < |lambda_q| + 2 pi control.filter_bandwidth, docs/model.md 17.3)
+      quadrature_gain: 300.0  # [1/s] [0, 100000]
+      # -3 dB bandwidth of the loops' first-order demodulator low-pass (the loop delay)
+      filter_bandwidth: 200.0  # [Hz] [1, 10000]
     integration:
       # largest internal RK4 step of the slow flow (a smaller one is used automatically when the linearised dynamics needs it)
       max_step: 2.5e-04  # [s] [1e-07, 0.01]

@@ -40,6 +40,7 @@ class GyroModel:
     initial_amplitude: float
     initial_pattern_angle: float
     max_step: float
+    control: object = None          # ControlLaw of control.mode whole_angle (None: open loop)
 
     @classmethod
     def from_parameters(cls, params: Mapping[str, object],
@@ -53,11 +54,16 @@ class GyroModel:
                                     config.defects, config.electrode_coverage,
                                     config.electrostatics_model)
         system = ModalSystem.from_coefficients(coeffs)
-        return cls(config=config, basis=basis, coefficients=coeffs, system=system,
-                   flow=SlowFlow.from_system(system),
-                   initial_amplitude=float(params["initial.amplitude"]),
-                   initial_pattern_angle=float(params["initial.pattern_angle"]),
-                   max_step=float(params["integration.max_step"]))
+        model = cls(config=config, basis=basis, coefficients=coeffs, system=system,
+                    flow=SlowFlow.from_system(system),
+                    initial_amplitude=float(params["initial.amplitude"]),
+                    initial_pattern_angle=float(params["initial.pattern_angle"]),
+                    max_step=float(params["integration.max_step"]))
+        if params.get("control.mode", "open_loop") == "whole_angle":
+            from .control import build_control  # noqa: PLC0415
+
+            object.__setattr__(model, "control", build_control(model, params))
+        return model
 
     def retuned(self, params: Mapping[str, object]) -> GyroModel:
         """A model for new parameter values, reusing the Ritz integrals when possible."""
@@ -67,6 +73,15 @@ class GyroModel:
         """Slow state of the configured initial standing wave (q = 0)."""
         return state_for_standing_wave(self.initial_amplitude, self.initial_pattern_angle,
                                        self.coefficients.mode_number)
+
+    @cached_property
+    def ideal_flow(self) -> SlowFlow:
+        """Slow flow of the same voltages, Q, coverage and pump frequency without defects
+        (and with the trims' rotation-invariant part only)."""
+        from .precession import ideal_coefficients  # noqa: PLC0415
+
+        return SlowFlow.from_system(ModalSystem.from_coefficients(
+            ideal_coefficients(self.basis, self.coefficients)))
 
     @cached_property
     def rest_growth_rate(self) -> float:

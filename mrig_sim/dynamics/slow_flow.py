@@ -150,6 +150,7 @@ class SlowFlow:
                                  cleaned(self.cubic), cleaned(ex.mass_inverse),
                                  cleaned(ex.hessian), ex.gap, ex.cos_psi, ex.sin_psi,
                                  ex.weight, ex.channels)
+        self.__dict__["_coef"] = coef       # for compiled callers (dynamics/control.py)
         kernel = exact_flow_rhs
 
         def rhs(x0: float, x1: float, x2: float, x3: float, rate: float):
@@ -158,6 +159,12 @@ class SlowFlow:
         rhs(0.0, 0.0, 0.0, 0.0, 0.0)    # load the compiled kernel now (first call per process
         #                                 ~0.3 s: at model build, not in the first node step)
         return rhs
+
+    def kernel_coefficients(self) -> np.ndarray | None:
+        """The packed coefficient array of the exact kernel (None for the quartic model)."""
+        if self.kernel() is None:
+            return None
+        return self.__dict__["_coef"]
 
     def rhs(self, x: np.ndarray, rate: float) -> np.ndarray:
         """dx/dt [1/s] at state x for the base rate ``rate`` [rad/s]."""

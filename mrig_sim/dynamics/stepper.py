@@ -33,6 +33,7 @@ import math
 
 import numpy as np
 
+from .control import ControlLaw, controlled_rhs, controlled_substep
 from .errors import NonFiniteInputError
 from .orbital import rim_amplitude
 from .slow_flow import MONOMIALS, SlowFlow
@@ -99,6 +100,11 @@ class SlowFlowStepper:
         self._diffusion: np.ndarray | None = None      # SDE noise (set_diffusion)
         self._noise_rng: np.random.Generator | None = None
         self._mult = None                               # multiplicative noise (set_multiplicative)
+        self._control = None                            # whole-angle loops (set_control)
+        self._crhs = None
+        self._csub = None
+        self._loop: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+        self._control_rho = 0.0
 
     @staticmethod
     def _checked_state(state: np.ndarray) -> tuple[float, float, float, float]:
@@ -126,6 +132,39 @@ class SlowFlowStepper:
         self._rhs = compile_rhs(flow)
         self._rho_key = None
         self._flow = flow
+        if self._control is not None:
+            self._crhs = controlled_rhs(self._rhs, self._control, flow.kernel_coefficients())
+            self._csub = controlled_substep(self._rhs, self._control,
+                                            flow.kernel_coefficients())
+
+    def set_control(self, law: ControlLaw | None, loop_state: np.ndarray | None = None) -> None:
+        """Whole-angle loops (:mod:`mrig_sim.dynamics.control`) or None (open loop).
+
+        ``loop_state`` (r_f, q_f, u_A, u_Q): kept when None and a law was already running,
+        else the law's power-on state at the current slow state."""
+        if law is None:
+            self._control, self._crhs, self._csub, self._control_rho = None, None, None, 0.0
+            return
+        if loop_state is None:
+            loop_state = (self._loop if self._control is not None
+                          else law.initial_loop_state(np.array(self._x)))
+        loop = tuple(float(v) for v in np.asarray(loop_state, dtype=float).reshape(4))
+        if not all(math.isfinite(v) for v in loop):
+            raise NonFiniteInputError(f"loop state must be finite, got {loop}")
+        self._control, self._loop = law, loop
+        self._crhs = controlled_rhs(self._rhs, law, self._flow.kernel_coefficients())
+        self._csub = controlled_substep(self._rhs, law, self._flow.kernel_coefficients())
+        self._control_rho = law.spectral_radius(self._flow)
+
+    @property
+    def control(self) -> ControlLaw | None:
+        """The running control law (None: open loop)."""
+        return self._control
+
+    @property
+    def loop_state(self) -> np.ndarray:
+        """(r_f, q_f, u_A, u_Q) of the loops (zeros in open loop)."""
+        return np.array(self._loop)
 
     def set_diffusion(self, diffusion: np.ndarray | None,
                       rng: np.random.Generator | None = None) -> None:
@@ -164,6 +203,8 @@ class SlowFlowStepper:
         self._x = self._checked_state(state)
         self.status = "ok"
         self._rho_key = None
+        if self._control is not None:
+            self._loop = tuple(float(v) for v in self._control.initial_loop_state(state))
         if time is not None:
             self.time = float(time)
 
@@ -181,7 +222,7 @@ class SlowFlowStepper:
             jac = self._flow.jacobian(np.array(self._x), rate)
             self._rho = 1.25 * float(np.linalg.norm(jac, 2))
             self._rho_key = (amp2, abs(rate))
-        rho = self._rho
+        rho = max(self._rho, self._control_rho)
         return min(self.max_step, STABILITY_FRACTION / rho) if rho > 0 else self.max_step
 
     def step(self, dt: float, rate: float, rate_end: float | None = None,
@@ -211,6 +252,8 @@ class SlowFlowStepper:
             count, h = int(max_substeps), h_max
             skipped = dt - count * h
         slope = (r_end - rate) / dt
+        if self._crhs is not None:
+            return self._step_controlled(dt, rate, slope, count, h, skipped)
         f = self._rhs
         noise = self._noise_increments(count, h)
         mult = self._mult
@@ -268,6 +311,56 @@ class SlowFlowStepper:
             return "overrun"
         return self.status
 
+    def _step_controlled(self, dt: float, rate: float, slope: float, count: int, h: float,
+                         skipped: float) -> str:
+        """:meth:`step` with the whole-angle loops: RK4 on the 8 components (slow state and
+        loop states) of :func:`~mrig_sim.dynamics.control.controlled_rhs`; the additive and
+        multiplicative noise act on the slow state as in the open loop.  A non-finite
+        sub-step (outside RK4's stability region) freezes the last finite state as
+        ``contact``."""
+        sub = self._csub
+        noise = self._noise_increments(count, h)
+        mult = self._mult
+        if mult is not None:
+            g = mult[0]
+            dws = (mult[1] * math.sqrt(h) * mult[2].standard_normal(count)).tolist()
+        x0, x1, x2, x3 = self._x
+        c0, c1, c2, c3 = self._loop
+        for i in range(count):
+            y0, y1, y2, y3, *z = sub(x0, x1, x2, x3, c0, c1, c2, c3, rate + slope * (i * h),
+                                     slope, h)
+            if noise is not None:
+                w = noise[i]
+                y0, y1, y2, y3 = y0 + w[0], y1 + w[1], y2 + w[2], y3 + w[3]
+            if mult is not None:
+                dw = dws[i]
+                y = (y0, y1, y2, y3)
+                a = g(*y, 0.0)
+                b = g(*(y[j] + a[j] * dw for j in range(4)), 0.0)
+                y0, y1, y2, y3 = (y[j] + 0.5 * dw * (a[j] + b[j]) for j in range(4))
+            # one test for all 8 (a sum of finite floats that is not finite: inf/nan inside)
+            finite = math.isfinite(y0 + y1 + y2 + y3 + z[0] + z[1] + z[2] + z[3])
+            if not finite or not (math.hypot(y0 + y3, y2 - y1)
+                                  + math.hypot(y0 - y3, y2 + y1) < 2.0):
+                if finite:
+                    x0, x1, x2, x3 = y0, y1, y2, y3
+                    c0, c1, c2, c3 = z
+                self._x, self._loop = (x0, x1, x2, x3), (c0, c1, c2, c3)
+                self.time += (i + 1) * h
+                self.status = "contact"
+                self.substeps += i + 1
+                return self.status
+            x0, x1, x2, x3 = y0, y1, y2, y3
+            c0, c1, c2, c3 = z
+        self._x, self._loop = (x0, x1, x2, x3), (c0, c1, c2, c3)
+        self.time += dt
+        self.substeps += count
+        if skipped > 0.0:
+            self.overruns += 1
+            self.skipped_time += skipped
+            return "overrun"
+        return self.status
+
     def _refined_substep(self, x: tuple[float, float, float, float], h: float, r0: float,
                          slope: float) -> tuple[tuple[float, float, float, float], bool]:
         """Redo one sub-step of length ``h`` from ``x`` in 2, 4, 8, ... RK4 pieces after it
@@ -311,7 +404,10 @@ class SlowFlowStepper:
         the compiled field).  NaN when A or B is zero (no pattern).
         """
         a, m, b, n = self._x
-        da, dm, db, dn = self._rhs(a, m, b, n, rate)
+        if self._crhs is not None:
+            da, dm, db, dn = self._crhs(a, m, b, n, *self._loop, rate)[:4]
+        else:
+            da, dm, db, dn = self._rhs(a, m, b, n, rate)
         big_a, big_b = complex(a + n, b - m), complex(a - n, b + m)
         if big_a == 0 or big_b == 0:
             return math.nan

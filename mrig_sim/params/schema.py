@@ -207,6 +207,23 @@ SPECS: tuple[ParameterSpec, ...] = (
     _f("readout.output_range", 100.0, "rad/s",
        "full scale of the rate output; larger values are clipped", 0.0, 1e4, lo_ex=True,
        group="run"),
+    # --- whole-angle control loops (docs/model.md section 17) -------------------------------
+    ParameterSpec("control.mode", "str", "open_loop", "",
+                  "'open_loop': the paper's device (pump only); 'whole_angle': amplitude loop "
+                  "on the pump depth and quadrature loop on the 2n-harmonic group DC voltages",
+                  choices=("open_loop", "whole_angle"), group="tuning"),
+    _f("control.amplitude_setpoint", 0.4, "1",
+       "major semi-axis r held by the amplitude loop (fraction of the gap)", 0.0, 0.9,
+       lo_ex=True, group="tuning"),
+    _f("control.amplitude_gain", 100.0, "1/s",
+       "integral rate k_A of the amplitude loop (its closed-loop rate at low gain; stable "
+       "below the limit of docs/model.md 17.3)", 0.0, 1e5, group="tuning"),
+    _f("control.quadrature_gain", 300.0, "1/s",
+       "integral rate k_Q of the quadrature loop (stable for k_Q < |lambda_q| + 2 pi "
+       "control.filter_bandwidth, docs/model.md 17.3)", 0.0, 1e5, group="tuning"),
+    _f("control.filter_bandwidth", 200.0, "Hz",
+       "-3 dB bandwidth of the loops' first-order demodulator low-pass (the loop delay)",
+       1.0, 1e4, group="tuning"),
     # --- integration ------------------------------------------------------------------------
     _f("integration.max_step", 2.5e-4, "s",
        "largest internal RK4 step of the slow flow (a smaller one is used automatically when "

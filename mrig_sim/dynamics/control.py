@@ -1,0 +1,483 @@
+"""Whole-angle control loops: amplitude (pump-depth) and quadrature (2n-harmonic DC) control.
+
+Physics and derivation: docs/model.md section 17.  Two actuators the four electrode groups can
+really produce (the 24-electrode layout has no n-th rim harmonic, so no direct force on the
+mode pair exists; every electrode force is a stiffness, static or pumped):
+
+* **amplitude loop** -- every group's meander coefficient ``c_g = 2 V_g dW_g + dW_g^2`` is
+  shifted by the same ``u_A c_bar`` at constant mean ``V_g^2``: the uniform pumped part of
+  ``V^2(phi, t)`` is scaled by ``1 + u_A`` (``u_A`` dimensionless);
+* **quadrature loop** -- antisymmetric DC pairs ``dP0 = (d_c, d_s, -d_c, -d_s)`` [V^2] give the
+  2n rim harmonic ``v_c cos 2n phi + v_s sin 2n phi`` (``v = 2 A_1 d``), placed at 45 deg (modal)
+  to the pattern: ``(v_c, v_s) = u_Q (-sin 2 theta, cos 2 theta)`` couples the pattern axis to
+  the orthogonal axis in phase with the displacement, which is what creates quadrature.
+
+Both forces are ``-e dV^2 grad Phi`` of the co-energy, kept to fourth order in ``q`` (the
+quartic co-energy of docs/model.md 3.3/3.8) and averaged exactly over the fast phase by the
+same machinery as the rest of the slow flow (:func:`actuator_fields`: linear 4x4 plus cubic
+4x20 per actuator).
+
+Loop states (extra state components) ``c = (r_f, q_f, u_A, u_Q)``: the demodulator's
+first-order low-pass of the major semi-axis r and of the quadrature q (bandwidth
+``control.filter_bandwidth``), and the two integrators (pure integral control, with
+conditional-integration anti-windup at the saturation limits).
+
+:func:`control_rhs` is the whole control law as one pure numba function of floats and one
+float array (the parallel numba stepper kernel can call it as it is); the pure-Python stepper
+calls it in one place (:func:`controlled_rhs`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numba import njit
+
+from .exact_electrostatics import exact_flow_rhs
+from .slow_flow import MONOMIALS, SlowFlow
+from .system import ModalSystem
+
+#: layout of the packed parameter array of :func:`control_rhs` (before the fields)
+P_SETPOINT, P_KA, P_KQ, P_WF, P_UA_LO, P_UA_HI, P_UQ_MAX, P_AMP_ON, P_QUAD_ON = range(9)
+P_FIELDS = 9
+FIELD_SIZE = 16 + 4 * len(MONOMIALS)          # linear 4x4 + cubic 4x20 per actuator
+PACKED_SIZE = P_FIELDS + 3 * FIELD_SIZE
+#: number of loop states
+LOOP_STATES = 4
+
+
+@njit(cache=True)
+def control_rhs(x0, x1, x2, x3, c0, c1, c2, c3, p):
+    """The control law: added slow-flow derivatives and loop-state derivatives [1/s].
+
+    ``x`` = (a, m, b, n); ``c`` = (r_f, q_f, u_A, u_Q) (filtered major semi-axis and
+    quadrature [gap fraction], pump command [1], quadrature command [V^2]); ``p`` the packed
+    array of :meth:`ControlLaw.packed`.  Returns (dx0, dx1, dx2, dx3, dc0, dc1, dc2, dc3).
+    Plain arithmetic only (numba-compatible, no Python objects, no allocation).
+    """
+    ar = 0.5 * (x0 + x3)
+    ai = 0.5 * (x2 - x1)
+    br = 0.5 * (x0 - x3)
+    bi = 0.5 * (x2 + x1)
+    abs_a = math.sqrt(ar * ar + ai * ai)
+    abs_b = math.sqrt(br * br + bi * bi)
+    r = abs_a + abs_b
+    q = abs_a - abs_b
+    pr = ar * br - ai * bi          # A B: 2 theta = arg(A B)
+    pi_ = ar * bi + ai * br
+    nab = math.sqrt(pr * pr + pi_ * pi_)
+    cos2, sin2 = 1.0, 0.0
+    if nab > 0.0:
+        cos2, sin2 = pr / nab, pi_ / nab
+    lo, hi, qmax = p[P_UA_LO], p[P_UA_HI], p[P_UQ_MAX]
+    w_a = min(max(c2, lo), hi) * p[P_AMP_ON]
+    u_q = min(max(c3, -qmax), qmax) * p[P_QUAD_ON]
+    w_c, w_s = -u_q * sin2, u_q * cos2
+    mono = (x0*x0*x0, x0*x0*x1, x0*x0*x2, x0*x0*x3, x0*x1*x1, x0*x1*x2, x0*x1*x3, x0*x2*x2,
+                x0*x2*x3, x0*x3*x3, x1*x1*x1, x1*x1*x2, x1*x1*x3, x1*x2*x2, x1*x2*x3,
+                x1*x3*x3, x2*x2*x2, x2*x2*x3, x2*x3*x3, x3*x3*x3)
+    ba, bc, bs = P_FIELDS, P_FIELDS + FIELD_SIZE, P_FIELDS + 2 * FIELD_SIZE
+    d0 = d1 = d2 = d3 = 0.0
+    if w_a != 0.0 or u_q != 0.0:
+        for i in range(4):
+            ra, rc, rs = ba + 4 * i, bc + 4 * i, bs + 4 * i
+            acc = ((w_a * p[ra] + w_c * p[rc] + w_s * p[rs]) * x0
+                   + (w_a * p[ra + 1] + w_c * p[rc + 1] + w_s * p[rs + 1]) * x1
+                   + (w_a * p[ra + 2] + w_c * p[rc + 2] + w_s * p[rs + 2]) * x2
+                   + (w_a * p[ra + 3] + w_c * p[rc + 3] + w_s * p[rs + 3]) * x3)
+            ca, cc, cs = ba + 16 + 20 * i, bc + 16 + 20 * i, bs + 16 + 20 * i
+            for k in range(20):
+                acc += (w_a * p[ca + k] + w_c * p[cc + k] + w_s * p[cs + k]) * mono[k]
+            if i == 0:
+                d0 = acc
+            elif i == 1:
+                d1 = acc
+            elif i == 2:
+                d2 = acc
+            else:
+                d3 = acc
+    wf = p[P_WF]
+    d_a = p[P_KA] * (p[P_SETPOINT] - c0) * p[P_AMP_ON]
+    if (c2 >= hi and d_a > 0.0) or (c2 <= lo and d_a < 0.0):
+        d_a = 0.0                       # anti-windup: hold the integrator at the limit
+    d_q = -p[P_KQ] * c1 * p[P_QUAD_ON]
+    if (c3 >= qmax and d_q > 0.0) or (c3 <= -qmax and d_q < 0.0):
+        d_q = 0.0
+    return (d0, d1, d2, d3, wf * (r - c0), wf * (q - c1), d_a, d_q)
+
+
+@njit(cache=True)
+def controlled_exact_rhs(x0, x1, x2, x3, c0, c1, c2, c3, rate, coef, p):
+    """:func:`~mrig_sim.dynamics.exact_electrostatics.exact_flow_rhs` plus
+    :func:`control_rhs` in one compiled call (exact electrostatics)."""
+    f0, f1, f2, f3 = exact_flow_rhs(x0, x1, x2, x3, rate, coef)
+    e0, e1, e2, e3, h0, h1, h2, h3 = control_rhs(x0, x1, x2, x3, c0, c1, c2, c3, p)
+    return (f0 + e0, f1 + e1, f2 + e2, f3 + e3, h0, h1, h2, h3)
+
+
+@njit(cache=True)
+def controlled_exact_substep(x0, x1, x2, x3, c0, c1, c2, c3, r0, slope, h, coef, p):
+    """One classical RK4 sub-step of length h [s] of :func:`controlled_exact_rhs` with the
+    base rate r0 + slope t over it; returns the 8 new components (the stepper adds noise and
+    checks contact after it, as in the open loop)."""
+    hh = 0.5 * h
+    rm, r1 = r0 + slope * hh, r0 + slope * h
+    k0 = controlled_exact_rhs(x0, x1, x2, x3, c0, c1, c2, c3, r0, coef, p)
+    k1 = controlled_exact_rhs(x0 + hh * k0[0], x1 + hh * k0[1], x2 + hh * k0[2],
+                              x3 + hh * k0[3], c0 + hh * k0[4], c1 + hh * k0[5],
+                              c2 + hh * k0[6], c3 + hh * k0[7], rm, coef, p)
+    k2 = controlled_exact_rhs(x0 + hh * k1[0], x1 + hh * k1[1], x2 + hh * k1[2],
+                              x3 + hh * k1[3], c0 + hh * k1[4], c1 + hh * k1[5],
+                              c2 + hh * k1[6], c3 + hh * k1[7], rm, coef, p)
+    k3 = controlled_exact_rhs(x0 + h * k2[0], x1 + h * k2[1], x2 + h * k2[2],
+                              x3 + h * k2[3], c0 + h * k2[4], c1 + h * k2[5],
+                              c2 + h * k2[6], c3 + h * k2[7], r1, coef, p)
+    s = h / 6.0
+    return (x0 + s * (k0[0] + 2.0 * (k1[0] + k2[0]) + k3[0]),
+            x1 + s * (k0[1] + 2.0 * (k1[1] + k2[1]) + k3[1]),
+            x2 + s * (k0[2] + 2.0 * (k1[2] + k2[2]) + k3[2]),
+            x3 + s * (k0[3] + 2.0 * (k1[3] + k2[3]) + k3[3]),
+            c0 + s * (k0[4] + 2.0 * (k1[4] + k2[4]) + k3[4]),
+            c1 + s * (k0[5] + 2.0 * (k1[5] + k2[5]) + k3[5]),
+            c2 + s * (k0[6] + 2.0 * (k1[6] + k2[6]) + k3[6]),
+            c3 + s * (k0[7] + 2.0 * (k1[7] + k2[7]) + k3[7]))
+
+
+def controlled_substep(flow_rhs, law: ControlLaw, coef: np.ndarray | None = None):
+    """``(x0..x3, c0..c3, r0, slope, h) -> 8 new components``: one RK4 sub-step of the slow
+    flow plus the loops.  Exact electrostatics: one compiled call
+    (:func:`controlled_exact_substep`); quartic: Python RK4 on :func:`controlled_rhs`."""
+    packed = law.packed
+    if coef is not None:
+        kernel = controlled_exact_substep
+
+        def sub_exact(x0, x1, x2, x3, c0, c1, c2, c3, r0, slope, h):
+            return kernel(x0, x1, x2, x3, c0, c1, c2, c3, r0, slope, h, coef, packed)
+
+        return sub_exact
+    f = controlled_rhs(flow_rhs, law)
+
+    def sub(x0, x1, x2, x3, c0, c1, c2, c3, r0, slope, h):
+        hh = 0.5 * h
+        rm = r0 + slope * hh
+        k0 = f(x0, x1, x2, x3, c0, c1, c2, c3, r0)
+        k1 = f(*[v + hh * k for v, k in zip((x0, x1, x2, x3, c0, c1, c2, c3), k0)], rm)
+        k2 = f(*[v + hh * k for v, k in zip((x0, x1, x2, x3, c0, c1, c2, c3), k1)], rm)
+        k3 = f(*[v + h * k for v, k in zip((x0, x1, x2, x3, c0, c1, c2, c3), k2)],
+               r0 + slope * h)
+        s = h / 6.0
+        return tuple(v + s * (a + 2.0 * (b + c) + d) for v, a, b, c, d in zip(
+            (x0, x1, x2, x3, c0, c1, c2, c3), k0, k1, k2, k3))
+
+    return sub
+
+
+def controlled_rhs(flow_rhs, law: ControlLaw, coef: np.ndarray | None = None):
+    """``(x0..x3, c0..c3, rate) -> 8 derivatives`` [1/s]: the slow flow plus the control law.
+
+    The one place where the stepper calls the control law.  ``coef``: the packed exact-kernel
+    coefficients when ``flow_rhs`` is the exact kernel (then one compiled call does both)."""
+    packed = law.packed
+    if coef is not None:
+        kernel = controlled_exact_rhs
+
+        def rhs_exact(x0, x1, x2, x3, c0, c1, c2, c3, rate):
+            return kernel(x0, x1, x2, x3, c0, c1, c2, c3, rate, coef, packed)
+
+        return rhs_exact
+    ctrl = control_rhs
+
+    def rhs(x0, x1, x2, x3, c0, c1, c2, c3, rate):
+        d0, d1, d2, d3 = flow_rhs(x0, x1, x2, x3, rate)
+        e0, e1, e2, e3, h0, h1, h2, h3 = ctrl(x0, x1, x2, x3, c0, c1, c2, c3, packed)
+        return (d0 + e0, d1 + e1, d2 + e2, d3 + e3, h0, h1, h2, h3)
+
+    return rhs
+
+
+# -- actuator fields -------------------------------------------------------------------------
+def _quartic(system: ModalSystem) -> ModalSystem:
+    return replace(system, electrostatics_model="quartic")
+
+
+def actuator_fields(system: ModalSystem) -> tuple[SlowFlow, SlowFlow, SlowFlow]:
+    """Averaged fields of the three actuator inputs (quartic co-energy), as SlowFlows whose
+    ``linear`` / ``cubic`` are d(dx/dt)/du [1/s per unit input]: pump scale u_A [1], and the
+    2n rim harmonic's DC cos / sin amplitudes v_c, v_s [V^2] (docs/model.md 17.1).
+
+    Each is the difference of two re-averaged quartic flows, exact because the flow is linear
+    in the V^2 harmonics."""
+    from mrig_sim.resonator.electrostatics import ElectrodeChannel  # noqa: PLC0415
+
+    base = _quartic(system)
+    p0, p1, p2 = system.voltage_squared
+    pumped = replace(base, voltage_squared=(p0, 2.0 * p1, 2.0 * p2),
+                     meander_harmonics=tuple(2.0 * v for v in system.meander_harmonics))
+    cos_ch = replace(base, channels=tuple(base.channels) + (
+        ElectrodeChannel(2, False, (1.0, 0.0, 0.0)),))
+    sin_ch = replace(base, channels=tuple(base.channels) + (
+        ElectrodeChannel(2, True, (1.0, 0.0, 0.0)),))
+    f0 = SlowFlow.from_system(base)
+    out = []
+    for other in (pumped, cos_ch, sin_ch):
+        f1 = SlowFlow.from_system(other)
+        out.append(replace(f0, linear=f1.linear - f0.linear,
+                           coriolis=np.zeros((4, 4)), cubic=f1.cubic - f0.cubic))
+    return out[0], out[1], out[2]
+
+
+def full_control_force(system: ModalSystem, c: float, s: float, psi: float, u_a: float,
+                       v_c: float, v_s: float) -> tuple[float, float]:
+    """The actuators' modal force (left-hand side of M q'' + ... , tau time) at q = (C, S):
+    ``-e [u_A dV^2(psi) (E2 q + grad P_e) + v_c grad Phi_2c + v_s grad Phi_2s]`` (quartic
+    co-energy), for the fast modal ODE (validation, ``--model full``)."""
+    from .system import cubic_force_tensor  # noqa: PLC0415
+
+    q = np.array([c, s])
+    e = system.electrostatic
+    dv2 = float(system.voltage_squared_at(psi)) - system.voltage_squared[0]
+    cub = np.einsum("ijkl,j,k,l->i", system.electrostatic_cubic, q, q, q)
+    force = u_a * dv2 * (system.electrostatic_quadratic @ q + cub)
+    from mrig_sim.resonator.electrostatics import ElectrodeChannel  # noqa: PLC0415
+
+    cos_ch = ElectrodeChannel(2, False, (1.0, 0.0, 0.0))
+    sin_ch = ElectrodeChannel(2, True, (1.0, 0.0, 0.0))
+    hc, hs = cos_ch.hessian, sin_ch.hessian
+    tc, ts = cubic_force_tensor(cos_ch.quartic), cubic_force_tensor(sin_ch.quartic)
+    force = force + v_c * (hc @ q + np.einsum("ijkl,j,k,l->i", tc, q, q, q))
+    force = force + v_s * (hs @ q + np.einsum("ijkl,j,k,l->i", ts, q, q, q))
+    return -e * float(force[0]), -e * float(force[1])
+
+
+# -- the configured law ----------------------------------------------------------------------
+def electrode_harmonic_weight(coverage: float) -> float:
+    """A_1 = 2 sin(pi c / 4) / (pi c): weight of a group's V^2 in the 2n rim harmonic (n = 3,
+    docs/model.md 3.8)."""
+    return 2.0 * math.sin(math.pi * coverage / 4.0) / (math.pi * coverage)
+
+
+@dataclass(frozen=True)
+class ControlLaw:
+    """One configuration of the whole-angle loops (build with :func:`build_control`).
+
+    Attributes:
+        setpoint: amplitude set-point r_set [gap fraction].
+        amplitude_gain, quadrature_gain: loop integral rates k_A, k_Q [1/s] (the closed-loop
+            rates at low gain; docs/model.md 17.3).
+        filter_rate: demodulator low-pass corner omega_f [1/s].
+        amplitude_dc_gain, quadrature_dc_gain: G_A0 = d r / d u_A [1], G_Q0 = d q / d u_Q
+            [1/V^2] of the open plant at the operating point (from the parameters).
+        quadrature_rate: open-plant quadrature relaxation rate lambda_q [1/s] (< 0).
+        pump_limits: (lo, hi) of u_A; quadrature_limit: max |u_Q| [V^2] (voltage range).
+        operating_point: x* = r_set (cos beta, sin beta, 0, 0) and u_A* of the ideal disk.
+        fields: (pump, cos, sin) actuator fields (SlowFlow, quartic co-energy).
+        group_dc, group_meander, group_mean_v2: per group W_g + t_g [V], c_g [V^2], P0_g [V^2].
+        harmonic_weight: A_1; voltage_max: top of the voltage range [V].
+        amplitude_on, quadrature_on: loop switches.
+    """
+
+    setpoint: float
+    amplitude_gain: float
+    quadrature_gain: float
+    filter_rate: float
+    amplitude_dc_gain: float
+    quadrature_dc_gain: float
+    quadrature_rate: float
+    pump_limits: tuple[float, float]
+    quadrature_limit: float
+    operating_point: np.ndarray
+    operating_pump: float
+    fields: tuple[SlowFlow, SlowFlow, SlowFlow]
+    group_dc: tuple[float, ...]
+    group_meander: tuple[float, ...]
+    group_mean_v2: tuple[float, ...]
+    harmonic_weight: float
+    voltage_max: float
+    amplitude_on: bool = True
+    quadrature_on: bool = True
+
+    @property
+    def packed(self) -> np.ndarray:
+        """The float array ``p`` of :func:`control_rhs` (cached)."""
+        if "_packed" not in self.__dict__:
+            p = np.zeros(PACKED_SIZE)
+            p[P_SETPOINT] = self.setpoint
+            p[P_KA] = self.amplitude_gain / self.amplitude_dc_gain
+            p[P_KQ] = self.quadrature_gain / self.quadrature_dc_gain
+            p[P_WF] = self.filter_rate
+            p[P_UA_LO], p[P_UA_HI] = self.pump_limits
+            p[P_UQ_MAX] = self.quadrature_limit
+            p[P_AMP_ON] = 1.0 if self.amplitude_on else 0.0
+            p[P_QUAD_ON] = 1.0 if self.quadrature_on else 0.0
+            for j, f in enumerate(self.fields):
+                base = P_FIELDS + j * FIELD_SIZE
+                p[base:base + 16] = f.linear.reshape(16)
+                p[base + 16:base + FIELD_SIZE] = f.cubic.reshape(4 * len(MONOMIALS))
+            object.__setattr__(self, "_packed", p)
+        return self.__dict__["_packed"]
+
+    def with_gains(self, amplitude_gain: float | None = None,
+                   quadrature_gain: float | None = None) -> ControlLaw:
+        """The same law with other gains [1/s]."""
+        return replace(self, amplitude_gain=self.amplitude_gain if amplitude_gain is None
+                       else float(amplitude_gain), quadrature_gain=self.quadrature_gain
+                       if quadrature_gain is None else float(quadrature_gain))
+
+    def spectral_radius(self, flow: SlowFlow) -> float:
+        """1.25 x the largest |eigenvalue| [1/s] of the closed-loop Jacobian of ``flow`` plus
+        the loops at the operating point (the sub-step rule's rho for the loop states; the
+        2-norm would depend on the units of the commands)."""
+        from .control_design import closed_loop_jacobian  # noqa: PLC0415
+
+        return 1.25 * float(np.max(np.abs(np.linalg.eigvals(closed_loop_jacobian(flow,
+                                                                                  self)))))
+
+    def initial_loop_state(self, x: np.ndarray) -> np.ndarray:
+        """(r_f, q_f, u_A, u_Q) at power-on: the filters at the current r, q, commands 0."""
+        from .orbital import orbital_elements  # noqa: PLC0415
+
+        el = orbital_elements(np.asarray(x, dtype=float))
+        return np.array([el.major, el.quadrature, 0.0, 0.0])
+
+    def commands(self, loop: np.ndarray) -> tuple[float, float]:
+        """Actuator commands (u_A [1], u_Q [V^2]) after saturation."""
+        lo, hi = self.pump_limits
+        u_a = min(max(float(loop[2]), lo), hi) if self.amplitude_on else 0.0
+        qm = self.quadrature_limit
+        u_q = min(max(float(loop[3]), -qm), qm) if self.quadrature_on else 0.0
+        return u_a, u_q
+
+    def saturated(self, loop: np.ndarray) -> list[str]:
+        """Names of the loops at a saturation limit (empty: none)."""
+        out = []
+        lo, hi = self.pump_limits
+        if self.amplitude_on and not lo < float(loop[2]) < hi:
+            out.append("amplitude")
+        if self.quadrature_on and not abs(float(loop[3])) < self.quadrature_limit:
+            out.append("quadrature")
+        return out
+
+    def group_voltages(self, x: np.ndarray, loop: np.ndarray) -> tuple[list[float],
+                                                                        list[float]]:
+        """(DC voltage W_g [V], meander amplitude dW_g [V]) of the four groups that realise
+        the current commands: V_g^2(t) = W_g^2 + c_g' M(t), mean P0_g' = W_g^2 + c_g'/2."""
+        from .orbital import orbital_elements  # noqa: PLC0415
+
+        u_a, u_q = self.commands(loop)
+        two_theta = 2.0 * orbital_elements(np.asarray(x, dtype=float)).wrapped_angle
+        d_c = -u_q * math.sin(two_theta) / (2.0 * self.harmonic_weight)
+        d_s = u_q * math.cos(two_theta) / (2.0 * self.harmonic_weight)
+        c_bar = float(np.mean(self.group_meander))
+        dc, ac = [], []
+        for g, (p0, cg) in enumerate(zip(self.group_mean_v2, self.group_meander)):
+            p0n = p0 + (d_c, d_s, -d_c, -d_s)[g]
+            cn = cg + u_a * c_bar
+            w = math.sqrt(max(p0n - 0.5 * cn, 0.0))
+            dc.append(w)
+            ac.append(math.sqrt(max(p0n + 0.5 * cn, 0.0)) - w)
+        return dc, ac
+
+
+def group_levels(dc_voltage: float, ac_voltage: float, trims) -> tuple[tuple[float, ...],
+                                                                        tuple[float, ...],
+                                                                        tuple[float, ...]]:
+    """Per group: DC level W + t_g [V], meander coefficient c_g = 2 V dW + dW^2 [V^2] and
+    mean V^2 P0_g = V^2 + c_g / 2 [V^2] (exact 0/1 meander)."""
+    levels = tuple(dc_voltage + float(t) for t in trims)
+    meander = tuple(2.0 * v * ac_voltage + ac_voltage * ac_voltage for v in levels)
+    return levels, meander, tuple(v * v + 0.5 * c for v, c in zip(levels, meander))
+
+
+def build_control(model, params) -> ControlLaw | None:
+    """The control law of ``params`` for ``model`` (None in ``open_loop``).
+
+    Raises :class:`~mrig_sim.params.errors.ParameterError` naming the parameter when the
+    loops cannot run: mode number other than 3, no pump, a set-point no pump inside the
+    voltage range reaches."""
+    from mrig_sim.params.errors import ParameterError  # noqa: PLC0415
+
+    if params["control.mode"] != "whole_angle":
+        return None
+    if model.coefficients.mode_number != 3:
+        raise ParameterError("control.mode: 'whole_angle' needs resonator.mode_number 3 (the "
+                             "24-electrode groups make the 2n harmonic only for n = 3)")
+    ex = model.config.excitation
+    if ex.ac_voltage <= 0.0:
+        raise ParameterError("control.mode: 'whole_angle' needs a pump "
+                             "(excitation.ac_voltage > 0), got 0")
+    return make_law(model.system, model.ideal_flow,
+                    group_levels(ex.dc_voltage, ex.ac_voltage, ex.trim_voltages),
+                    model.config.electrode_coverage,
+                    setpoint=float(params["control.amplitude_setpoint"]),
+                    amplitude_gain=float(params["control.amplitude_gain"]),
+                    quadrature_gain=float(params["control.quadrature_gain"]),
+                    filter_rate=2.0 * math.pi * float(params["control.filter_bandwidth"]))
+
+
+def make_law(system: ModalSystem, ideal: SlowFlow, levels, coverage: float, *,
+             setpoint: float, amplitude_gain: float, quadrature_gain: float,
+             filter_rate: float) -> ControlLaw:
+    """The law for one modal system (``levels`` from :func:`group_levels`; ``ideal`` the slow
+    flow of the same system without defects; rates in 1/s).  Saturation limits from the
+    voltage range [0, 200] V: the quadrature pairs get half of the smallest group's DC V^2,
+    the pump command the rest (docs/model.md 17.2)."""
+    from mrig_sim.params.errors import ParameterError  # noqa: PLC0415
+    from mrig_sim.params.schema import SPECS_BY_NAME  # noqa: PLC0415
+
+    from .control_design import operating_point  # noqa: PLC0415
+
+    dc, meander, mean_v2 = levels
+    vmax = float(SPECS_BY_NAME["excitation.dc_voltage"].maximum)
+    c_bar = float(np.mean(meander))
+    headroom = 0.5 * min(v * v for v in dc)
+    weight = electrode_harmonic_weight(coverage)
+    lo = -min(meander) / c_bar
+    hi = min(2.0 * (min(v * v for v in dc) - headroom) / c_bar,
+             2.0 * (vmax * vmax - headroom - max(p + 0.5 * c for p, c in
+                                                   zip(mean_v2, meander))) / c_bar)
+    fields = actuator_fields(system)
+    found = operating_point(ideal, fields, setpoint, (lo, hi))
+    if found is None:
+        raise ParameterError(
+            f"control.amplitude_setpoint: {setpoint:g} of the gap is not a pumped amplitude "
+            f"that any pump command in [{lo:.3g}, {hi:.3g}] (the voltage range) holds; "
+            "lower it or raise excitation.ac_voltage")
+    x_star, u_star, g_a, g_q, lam_q = found
+    return ControlLaw(
+        setpoint=setpoint, amplitude_gain=amplitude_gain, quadrature_gain=quadrature_gain,
+        filter_rate=filter_rate, amplitude_dc_gain=g_a, quadrature_dc_gain=g_q,
+        quadrature_rate=lam_q, pump_limits=(lo, hi), quadrature_limit=2.0 * weight * headroom,
+        operating_point=x_star, operating_pump=u_star, fields=fields, group_dc=dc,
+        group_meander=meander, group_mean_v2=mean_v2, harmonic_weight=weight,
+        voltage_max=vmax)
+
+
+def full_controlled_rhs(system: ModalSystem, law: ControlLaw, tau: float, y,
+                        rate_hat: float) -> np.ndarray:
+    """d/dtau of y = (C, S, C', S', r_f, q_f, u_A, u_Q): the fast modal ODE with the actuator
+    forces of the loops, the loops driven by the osculating slow state
+    (a = C cos psi - C'/nu sin psi, ...) -- what a demodulator with the drive reference sees
+    before its low-pass (validation, ``--model full``)."""
+    c, s, dc, ds = (float(v) for v in y[:4])
+    nu = system.nu
+    psi = nu * tau
+    cp, sp = math.cos(psi), math.sin(psi)
+    x = (c * cp - dc / nu * sp, c * sp + dc / nu * cp, s * cp - ds / nu * sp,
+         s * sp + ds / nu * cp)
+    loop = [float(v) for v in y[4:]]
+    d = control_rhs(*x, *loop, law.packed)
+    u_a, u_q = law.commands(np.array(loop))
+    ar, ai = 0.5 * (x[0] + x[3]), 0.5 * (x[2] - x[1])
+    br, bi = 0.5 * (x[0] - x[3]), 0.5 * (x[2] + x[1])
+    two_theta = math.atan2(ar * bi + ai * br, ar * br - ai * bi)
+    f_c, f_s = full_control_force(system, c, s, psi, u_a, -u_q * math.sin(two_theta),
+                                  u_q * math.cos(two_theta))
+    out = np.empty(8)
+    out[:4] = system.full_rhs(tau, y[:4], rate_hat)
+    mi = system.mass_inverse
+    out[2] -= mi[0, 0] * f_c + mi[0, 1] * f_s
+    out[3] -= mi[1, 0] * f_c + mi[1, 1] * f_s
+    out[4:] = np.array(d[4:]) / system.omega
+    return out

@@ -1,0 +1,114 @@
+"""Operating point, plant gains and loop stability of the whole-angle loops (docs/model.md 17.3).
+
+Everything here is predicted from the parameters (the ideal disk's slow flow plus the actuator
+fields), never read from a simulated state.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.optimize import fsolve
+
+from .control import ControlLaw, control_rhs
+from .precession import pumped_standing_wave
+from .slow_flow import SlowFlow
+
+#: relative finite-difference step of the closed-loop Jacobian
+JACOBIAN_STEP = 1e-7
+
+
+def operating_point(ideal: SlowFlow, fields: tuple[SlowFlow, SlowFlow, SlowFlow],
+                    setpoint: float, limits: tuple[float, float]):
+    """(x*, u_A*, G_A0, G_Q0, lambda_q) of the ideal disk held at r = ``setpoint`` (pattern at
+    theta = 0, Omega = 0), or None when no pump command in ``limits`` holds it.
+
+    x* = R (cos beta, sin beta, 0, 0) with a' = m' = 0 under the pump scale 1 + u_A*;
+    G_A0 = dr/du_A of the steady (a, m) plant, G_Q0 = dq/du_Q [1/V^2] of the quadrature plant
+    dq/dt = lambda_q q + b_Q u_Q (lambda_q [1/s] the trace of the (b, n) block, whose other
+    eigenvalue is the neutral rotation)."""
+    pump, _, sine = fields
+    cycle = pumped_standing_wave(ideal)
+    beta0 = 0.0 if cycle is None else math.atan2(cycle[1], cycle[0])
+
+    def state(beta: float) -> np.ndarray:
+        return setpoint * np.array([math.cos(beta), math.sin(beta), 0.0, 0.0])
+
+    def residual(v: np.ndarray) -> np.ndarray:
+        x = state(float(v[0]))
+        return (ideal.rhs(x, 0.0) + float(v[1]) * pump.rhs(x, 0.0))[:2] / ideal.omega
+
+    best = None
+    for beta in (beta0, beta0 + 0.5, beta0 - 0.5, beta0 + 1.5):
+        sol, info, ier, _ = fsolve(residual, [beta, 0.0], full_output=True, xtol=1e-13)
+        if ier == 1 and np.linalg.norm(residual(sol)) < 1e-12:
+            if limits[0] <= sol[1] <= limits[1]:
+                if best is None or abs(sol[1]) < abs(best[1]):
+                    best = sol
+    if best is None:
+        return None
+    beta, u_a = float(best[0]), float(best[1])
+    x = state(beta)
+    jac = ideal.jacobian(x, 0.0) + u_a * pump.jacobian(x, 0.0)
+    gain_a = float(x[:2] / setpoint @ -np.linalg.solve(jac[:2, :2], pump.rhs(x, 0.0)[:2]))
+    lam_q = float(jac[2, 2] + jac[3, 3])
+    c_q = np.array([-math.sin(beta), math.cos(beta)])
+    b_q = float(c_q @ sine.rhs(x, 0.0)[2:])
+    if not (math.isfinite(gain_a) and gain_a != 0.0 and lam_q < 0.0 and b_q != 0.0):
+        return None
+    return x, u_a, gain_a, -b_q / lam_q, lam_q
+
+
+def closed_loop_jacobian(flow: SlowFlow, law: ControlLaw, rate: float = 0.0) -> np.ndarray:
+    """8x8 Jacobian [1/s] of (slow flow + loops) at the ideal operating point of ``law``."""
+    y0 = np.concatenate([law.operating_point,
+                         [law.setpoint, 0.0, law.operating_pump, 0.0]])
+    packed = law.packed
+
+    def f(y: np.ndarray) -> np.ndarray:
+        d = np.array(control_rhs(*[float(v) for v in y], packed))
+        d[:4] += flow.rhs(y[:4], rate)
+        return d
+
+    jac = np.empty((8, 8))
+    for k in range(8):
+        h = JACOBIAN_STEP * max(abs(y0[k]), 1e-3 if k != 7 else 1.0)
+        yp, ym = y0.copy(), y0.copy()
+        yp[k] += h
+        ym[k] -= h
+        jac[:, k] = (f(yp) - f(ym)) / (2.0 * h)
+    return jac
+
+
+def loop_growth_rate(flow: SlowFlow, law: ControlLaw) -> float:
+    """Largest real part [1/s] of the closed-loop eigenvalues apart from the neutral pattern
+    rotation: < 0 stable, > 0 the loops oscillate with growing amplitude."""
+    vals = np.linalg.eigvals(closed_loop_jacobian(flow, law))
+    vals = np.delete(vals, int(np.argmin(np.abs(vals))))
+    return float(np.max(vals.real))
+
+
+def quadrature_gain_limit(law: ControlLaw) -> float:
+    """Closed form k_Q < |lambda_q| + omega_f [1/s] of the quadrature loop (first-order plant,
+    first-order demodulator filter, integral control: Routh-Hurwitz, docs/model.md 17.3)."""
+    return abs(law.quadrature_rate) + law.filter_rate
+
+
+def critical_gain(flow: SlowFlow, law: ControlLaw, loop: str, upper: float = 1e6) -> float:
+    """Gain [1/s] of ``loop`` ('amplitude' or 'quadrature') at which the closed loop turns
+    unstable (bisection on :func:`loop_growth_rate`, the other gain as in ``law``); inf when
+    it stays stable up to ``upper``."""
+    def grows(k: float) -> bool:
+        trial = law.with_gains(**{f"{loop}_gain": k})
+        return loop_growth_rate(flow, trial) > 0.0
+
+    lo, hi = 0.0, 1.0
+    while not grows(hi):
+        lo, hi = hi, hi * 2.0
+        if hi > upper:
+            return math.inf
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if grows(mid) else (mid, hi)
+    return 0.5 * (lo + hi)

@@ -1,0 +1,254 @@
+"""Whole-angle control loops (issue 9 items 4 and 6; docs/model.md section 17).
+
+Every expected value is predicted from the parameters (open-loop Adler amplitude F, Lynch's
+damping drift omega delta / (4 Q), the closed-form quadrature-loop limit, the closed-loop
+Jacobian's stability limit), never read back from the simulated state.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from mrig_sim.dynamics import control as ctl
+from mrig_sim.dynamics.control_design import (
+    critical_gain,
+    loop_growth_rate,
+    quadrature_gain_limit,
+)
+from mrig_sim.dynamics.model import GyroModel
+from mrig_sim.dynamics.orbital import orbital_elements, orbital_elements_array
+from mrig_sim.dynamics.precession import pumped_standing_wave
+from mrig_sim.dynamics.slow_flow import SlowFlow
+from mrig_sim.dynamics.stepper import SlowFlowStepper
+from mrig_sim.dynamics.system import ModalSystem
+from mrig_sim.params import ParameterError, ParameterSet
+from mrig_sim.resonator.parameters import Defects, Excitation
+from mrig_sim.resonator.reduction import modal_coefficients, tongue_center_detuning
+
+
+def run(values: dict, rate: float, duration: float, settle: float = 0.3):
+    """Step 1 ms at a constant rate; returns (model, stepper, theta, drift = theta' - eta
+    Omega, r, q) sampled after ``settle`` s."""
+    model = GyroModel.from_parameters(ParameterSet({"initial.amplitude": 0.4, **values}))
+    st = SlowFlowStepper(model.flow, model.initial_state(), model.max_step)
+    st.set_control(model.control)
+    for _ in range(round(settle * 1e3)):
+        st.step(1e-3, rate)
+    th, drift, r, q = [], [], [], []
+    for _ in range(round(duration * 1e3)):
+        st.step(1e-3, rate)
+        el = orbital_elements(st.state)
+        th.append(el.wrapped_angle)
+        drift.append(st.precession_rate(rate) - model.coefficients.eta * rate)
+        r.append(el.major)
+        q.append(el.quadrature)
+    theta = np.unwrap(2.0 * np.array(th)) / 2.0
+    return model, st, theta, np.array(drift), np.array(r), np.array(q)
+
+
+def test_setpoint_and_quadrature_held():
+    # density defect 1e-7 (open-loop F = 0.87 rad/s) at 5 rad/s: the amplitude loop holds
+    # r = 0.4 (the open-loop cycle is 0.449) and the quadrature loop holds q near 0
+    model, st, _, _, r, q = run({"control.mode": "whole_angle",
+                                 "defects.density_amplitude": 1e-7,
+                                 "defects.density_angle": 0.7}, 5.0, 0.5)
+    assert st.status == "ok" and not model.control.saturated(st.loop_state)
+    assert np.max(np.abs(r / 0.4 - 1.0)) < 1e-2          # the issue's 1 %
+    # stated level: |q| < 1e-4 of the gap (measured 9e-6: the integral loop's lag while the
+    # pattern turns at 2.7 rad/s; open loop 5.5e-4)
+    assert np.max(np.abs(q)) < 1e-4
+
+
+@pytest.mark.parametrize("kind", ["density", "stiffness"])
+def test_split_induced_drift_falls_tenfold(kind):
+    # open loop the split turns the pattern at F sin 2(theta - theta*) with F from the phase
+    # reduction (predicted); under whole_angle the quadrature loop removes it to first order:
+    # what is left is the loop's tracking lag, ~ F 2 |eta Omega| / k_Q (0.016 rad/s here)
+    values = {f"defects.{kind}_amplitude": 1e-7 if kind == "density" else 1e-6,
+              f"defects.{kind}_angle": 0.7}
+    open_model, _, _, open_drift, _, _ = run(values, 5.0, 1.2)
+    f_open = open_model.precession_prediction.drift_amplitude
+    assert np.max(np.abs(open_drift)) == pytest.approx(f_open, rel=0.02)   # Adler, measured
+    _, st, theta, drift, _, _ = run({**values, "control.mode": "whole_angle"}, 5.0, 1.2)
+    assert theta[-1] - theta[0] < -2.0                   # turned through whole periods of 2 theta
+    assert np.max(np.abs(drift)) < 0.1 * f_open          # the issue's 10x (measured 70x)
+
+
+def test_damping_mismatch_drift_remains():
+    # Lynch: F = omega delta / (4 Q) acts in phase with the velocity: no quadrature loop can
+    # remove it; under whole_angle the measured drift amplitude stays Lynch's (the amplitude
+    # loop does not change it: F does not depend on r)
+    values = {"defects.damping_mismatch": 1e-2, "defects.damping_angle": 0.2,
+              "control.mode": "whole_angle"}
+    model, _, theta, drift, _, _ = run(values, 5.0, 1.2)
+    lynch = model.coefficients.omega * 1e-2 / (4.0 * 68230.0)        # 1.043 rad/s
+    assert theta[-1] - theta[0] < -2.0
+    # RK4 and the slaved quadrature's own small effect: within 1 %
+    assert np.max(np.abs(drift)) == pytest.approx(lynch, rel=1e-2)
+
+
+def test_quadrature_loop_stability_limit_matches_closed_form():
+    model = GyroModel.from_parameters(ParameterSet({"control.mode": "whole_angle"}))
+    law = model.control
+    closed = quadrature_gain_limit(law)           # |lambda_q| + omega_f = 417 + 1257 1/s
+    assert closed == pytest.approx(abs(law.quadrature_rate) + 2 * math.pi * 200.0)
+    assert critical_gain(model.ideal_flow, law, "quadrature") == pytest.approx(closed,
+                                                                               rel=1e-4)
+    assert loop_growth_rate(model.ideal_flow, law) < 0.0        # the defaults are stable
+
+
+@pytest.mark.parametrize("factor, grows", [(0.9, False), (1.1, True)])
+def test_quadrature_gain_just_inside_and_outside(factor, grows):
+    # from the operating point with a quadrature kick, ideal disk, Omega = 0: the q
+    # oscillation of the loop decays at 0.9 x the limit and grows at 1.1 x
+    model = GyroModel.from_parameters(ParameterSet({"control.mode": "whole_angle"}))
+    law = model.control.with_gains(quadrature_gain=factor * quadrature_gain_limit(
+        model.control))
+    x = law.operating_point.copy()
+    x[3] += 1e-4 * x[0]             # a little n: quadrature
+    st = SlowFlowStepper(model.flow, x, model.max_step)
+    st.set_control(law, [law.setpoint, 0.0, law.operating_pump, 0.0])
+    q = []
+    for _ in range(400):
+        st.step(1e-3, 0.0)
+        q.append(orbital_elements(st.state).quadrature)
+    q = np.abs(np.array(q))
+    early, late = np.max(q[20:100]), np.max(q[300:])
+    assert (late > early) == grows
+    assert np.all(np.isfinite(st.state))
+
+
+@pytest.mark.parametrize("factor, grows", [(0.9, False), (1.1, True)])
+def test_amplitude_gain_just_inside_and_outside(factor, grows):
+    model = GyroModel.from_parameters(ParameterSet({"control.mode": "whole_angle"}))
+    limit = critical_gain(model.ideal_flow, model.control, "amplitude")   # 439 1/s
+    law = model.control.with_gains(amplitude_gain=factor * limit)
+    st = SlowFlowStepper(model.flow, 1.002 * law.operating_point, model.max_step)
+    st.set_control(law, [law.setpoint, 0.0, law.operating_pump, 0.0])
+    err = []
+    for _ in range(600):
+        st.step(1e-3, 0.0)
+        err.append(orbital_elements(st.state).major - law.setpoint)
+    err = np.abs(np.array(err))
+    assert (np.max(err[450:]) > np.max(err[50:150])) == grows
+
+
+def test_balanced_strong_density_defect_under_whole_angle():
+    # issue 9: the balanced density-1e-4 disk at Omega = 1 rad/s.  The open-loop balance
+    # (mrig-sim balance, trims below) nulls the total Adler F at the open-loop cycle; under
+    # whole_angle the quadrature loop removes the quadrature-mediated part, and what the
+    # balance had set against it -- the direct drive of the trims' anisotropic pump -- is
+    # left: the pattern stays locked (documented, docs/model.md 17.5)
+    trims = [-2.028072810373736, 1.7082219989705627, 2.028072810373736, -1.7082219989705627]
+    _, st, theta, drift, r, q = run({"defects.density_amplitude": 1e-4,
+                                     "defects.density_angle": 0.7,
+                                     "excitation.trim_voltages": trims,
+                                     "control.mode": "whole_angle"}, 1.0, 2.0)
+    assert st.status == "ok" and np.max(np.abs(r / 0.4 - 1.0)) < 1e-2
+    assert np.max(np.abs(q)) < 1e-6
+    assert abs(theta[-1] - theta[0]) < 1e-2 * 0.54 * 2.0       # locked: no precession
+
+
+# -- averaged vs full -----------------------------------------------------------------------
+def scaled_coefficients(basis, defects=Defects()):
+    """test_dynamics_averaging's pumped scaled problem: Q = 2000, e scaled to e P1 = 4e-3."""
+    base = modal_coefficients(basis, 2000.0, Excitation(10.0, 4.0), Defects())
+    scale = 4e-3 / (base.electrostatic * base.voltage_squared[1])
+    c = modal_coefficients(basis, 2000.0, Excitation(10.0, 4.0, 0.0, "fixed"), defects)
+    c = replace(c, electrostatic=c.electrostatic * scale)
+    return replace(c, detuning=tongue_center_detuning(c.mass, c.stiffness, c.static_softening))
+
+
+def test_averaged_loops_match_full_ode(table1_basis):
+    # both loops working against a density defect 2e-3 on a rotating base (Omega/omega =
+    # 3e-4), exact electrostatics in the plant, quartic co-energy in the actuators (both
+    # models); loop rates scaled with the plant (k_A = 0.3, k_Q = 0.5, omega_f = 2 x
+    # |lambda_q|).  First-order averaging: errors O(eps), eps = e P1 = 4e-3
+    ideal = SlowFlow.from_system(ModalSystem.from_coefficients(scaled_coefficients(
+        table1_basis)))
+    system = ModalSystem.from_coefficients(scaled_coefficients(
+        table1_basis, Defects(density_amplitude=2e-3, density_angle=0.5)))
+    flow = SlowFlow.from_system(system)
+    x0 = pumped_standing_wave(ideal)
+    levels = ctl.group_levels(10.0, 4.0, (0.0, 0.0, 0.0, 0.0))
+    probe = ctl.make_law(system, ideal, levels, 1.0, setpoint=0.85 * np.linalg.norm(x0),
+                         amplitude_gain=1.0, quadrature_gain=1.0, filter_rate=1.0)
+    lam = abs(probe.quadrature_rate)
+    law = probe.with_gains(0.3 * lam, 0.5 * lam)
+    law = replace(law, filter_rate=2.0 * lam)
+    w, nu, rate_hat = system.omega, system.nu, 3e-4
+    c0 = law.initial_loop_state(x0)
+    taus = np.linspace(0.0, 1500.0, 11)
+
+    def averaged(_, z):
+        d = np.array(ctl.control_rhs(*z, law.packed))
+        d[:4] += flow.rhs(z[:4], rate_hat * w)
+        return d / w
+
+    avg = solve_ivp(averaged, (0.0, taus[-1]), np.concatenate([x0, c0]), t_eval=taus,
+                    rtol=1e-11, atol=1e-14, method="DOP853")
+    y0 = np.concatenate([[x0[0], x0[2], nu * x0[1], nu * x0[3]], c0])
+    full = solve_ivp(lambda t, y: ctl.full_controlled_rhs(system, law, t, y, rate_hat),
+                     (0.0, taus[-1]), y0, t_eval=taus, rtol=1e-10, atol=1e-12,
+                     method="DOP853")
+    psi = nu * taus
+    c, s = np.cos(psi), np.sin(psi)
+    yc, ys, dyc, dys = full.y[:4]
+    xf = np.stack([yc * c - dyc / nu * s, yc * s + dyc / nu * c,
+                   ys * c - dys / nu * s, ys * s + dys / nu * c], axis=1)
+    ea, ef = orbital_elements_array(avg.y[:4].T), orbital_elements_array(xf)
+    eps, r0 = 4e-3, float(np.linalg.norm(x0))
+    assert np.max(np.abs(ea["q"])) > 0.02 and np.max(np.abs(avg.y[7])) > 0.2   # loops busy
+    assert np.max(np.abs(ea["r"] - ef["r"])) < 3 * eps * r0
+    assert np.max(np.abs(ea["q"] - ef["q"])) < 3 * eps * r0
+    assert np.max(np.abs(ea["theta"] - ef["theta"])) < 5e-3
+    for k in (6, 7):            # the loop commands themselves
+        assert np.max(np.abs(avg.y[k] - full.y[k])) < 3 * eps * np.max(np.abs(avg.y[k]))
+
+
+# -- parameters, saturation ----------------------------------------------------------------
+@pytest.mark.parametrize("name, value", [("control.mode", "closed"),
+                                         ("control.amplitude_setpoint", 0.95),
+                                         ("control.amplitude_setpoint", 0.0),
+                                         ("control.quadrature_gain", -1.0),
+                                         ("control.filter_bandwidth", math.nan)])
+def test_bad_values_name_the_parameter(name, value):
+    with pytest.raises(ParameterError, match=name.replace(".", r"\.")):
+        ParameterSet({name: value})
+
+
+def test_unreachable_setpoint_is_refused():
+    # at dW = 2 V the pump (1.15 x threshold) cannot hold 0.85 of the gap with its command
+    # limited by the voltage range
+    with pytest.raises(ParameterError, match=r"control\.amplitude_setpoint"):
+        GyroModel.from_parameters(ParameterSet({"control.mode": "whole_angle",
+                                                "control.amplitude_setpoint": 0.85,
+                                                "excitation.ac_voltage": 2.0}))
+
+
+def test_saturated_start_up_flags_and_stays_finite():
+    # from 0.05 of the gap the amplitude loop asks for more pump than the range allows: the
+    # command sits at its limit (anti-windup) and the flag is set; later it unsaturates
+    model = GyroModel.from_parameters(ParameterSet({"control.mode": "whole_angle",
+                                                    "initial.amplitude": 0.05}))
+    st = SlowFlowStepper(model.flow, model.initial_state(), model.max_step)
+    st.set_control(model.control)
+    seen = 0
+    for _ in range(600):
+        st.step(1e-3, 0.0)
+        if model.control.saturated(st.loop_state):
+            seen += 1
+            assert model.control.saturated(st.loop_state) == ["amplitude"]
+            # the integrator may pass the limit within one RK4 step; the command is clipped
+            assert model.control.commands(st.loop_state)[0] == model.control.pump_limits[1]
+            dc, ac = model.control.group_voltages(st.state, st.loop_state)
+            assert all(0.0 <= v and v + a <= 200.0 + 1e-9 for v, a in zip(dc, ac))
+    assert seen >= 3            # 4 ms of the build-up (measured)
+    assert np.all(np.isfinite(st.state)) and np.all(np.isfinite(st.loop_state))
+    assert model.control.saturated(st.loop_state) == []
+    assert orbital_elements(st.state).major == pytest.approx(0.4, rel=1e-3)
