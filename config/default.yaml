@@ -49,6 +49,8 @@ mrig_gyro:
       ac_voltage: 4.0  # [V] [0, 200]
       # DC trim of the four electrode groups (electrode j at 15 deg j is in group j mod 4; group g sits at W + trim_g; each W + trim_g must lie in [0, 200] V)
       trim_voltages: [0.0, 0.0, 0.0, 0.0]  # [V] 4 values, each in [-200, 200]
+      # each group's meander amplitude dW_g set so that its pump coefficient 2 (W + trim_g) dW_g + dW_g^2 is the groups' mean: the trims then change only the static 2n harmonic (docs/model.md 17.4); false: one dW for all groups (the paper's device)
+      isotropic_pump: false  # true or false
       # pump detuning sigma1: pump frequency Lambda = (2 + sigma1) omega (omega at environment.reference_temperature); used when excitation.detuning_mode is 'fixed'
       detuning: -6.5e-04  # [-] [-0.1, 0.1]
       # 'tongue_center': the pump tracks twice the electrostatically softened natural frequency (drive PLL); 'fixed': use excitation.detuning
@@ -118,7 +120,7 @@ mrig_gyro:
       # integral rate k_A of the amplitude loop (its closed-loop rate at low gain; stable below the limit of docs/model.md 17.3)
       amplitude_gain: 100.0  # [1/s] [0, 100000]
       # integral rate k_Q of the quadrature loop (stable for k_Q < |lambda_q| + 2 pi control.filter_bandwidth, docs/model.md 17.3)
-      quadrature_gain: 300.0  # [1/s] [0, 100000]
+      quadrature_gain: 800.0  # [1/s] [0, 100000]
       # -3 dB bandwidth of the loops' first-order demodulator low-pass (the loop delay)
       filter_bandwidth: 200.0  # [Hz] [1, 10000]
     integration:

@@ -15,13 +15,18 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from mrig_sim.dynamics import control as ctl
+from mrig_sim.dynamics.balance import balance
 from mrig_sim.dynamics.control_design import (
     critical_gain,
     loop_growth_rate,
     quadrature_gain_limit,
 )
 from mrig_sim.dynamics.model import GyroModel
-from mrig_sim.dynamics.orbital import orbital_elements, orbital_elements_array
+from mrig_sim.dynamics.orbital import (
+    orbital_elements,
+    orbital_elements_array,
+    whole_turn_mean_rate,
+)
 from mrig_sim.dynamics.precession import pumped_standing_wave
 from mrig_sim.dynamics.slow_flow import SlowFlow
 from mrig_sim.dynamics.stepper import SlowFlowStepper
@@ -139,19 +144,42 @@ def test_amplitude_gain_just_inside_and_outside(factor, grows):
 
 
 def test_balanced_strong_density_defect_under_whole_angle():
-    # issue 9: the balanced density-1e-4 disk at Omega = 1 rad/s.  The open-loop balance
-    # (mrig-sim balance, trims below) nulls the total Adler F at the open-loop cycle; under
-    # whole_angle the quadrature loop removes the quadrature-mediated part, and what the
-    # balance had set against it -- the direct drive of the trims' anisotropic pump -- is
-    # left: the pattern stays locked (documented, docs/model.md 17.5)
-    trims = [-2.028072810373736, 1.7082219989705627, 2.028072810373736, -1.7082219989705627]
-    _, st, theta, drift, r, q = run({"defects.density_amplitude": 1e-4,
-                                     "defects.density_angle": 0.7,
-                                     "excitation.trim_voltages": trims,
-                                     "control.mode": "whole_angle"}, 1.0, 2.0)
-    assert st.status == "ok" and np.max(np.abs(r / 0.4 - 1.0)) < 1e-2
-    assert np.max(np.abs(q)) < 1e-6
-    assert abs(theta[-1] - theta[0]) < 1e-2 * 0.54 * 2.0       # locked: no precession
+    # issue 9: the balanced density-1e-4 disk at Omega = 1 rad/s (unbalanced F = 868 rad/s).
+    # With the isotropic pump (the trims change only the static 2n harmonic) the balance
+    # (mrig-sim balance, Newton on the open-loop F at its cycle amplitude) and the loops at
+    # that amplitude: what is left is the quadrature loop's tracking lag, ~1/k_Q (measured
+    # drift amplitude 0.008 rad/s at k_Q = 1000), so the mean rate is eta Omega within
+    # (0.008/0.54)^2/2 ~ 1e-4 (asserted: the issue's 1e-3)
+    values = {"defects.density_amplitude": 1e-4, "defects.density_angle": 0.7,
+              "excitation.isotropic_pump": True, "control.mode": "whole_angle",
+              "control.quadrature_gain": 1000.0}
+    probe = GyroModel.from_parameters(ParameterSet(values))
+    res = balance(probe.basis, probe.config)
+    assert res.drift_amplitude_after_rad_s < 1e-6 * res.drift_amplitude_before_rad_s
+    values.update({"excitation.trim_voltages": list(res.trim_voltages),
+                   "control.amplitude_setpoint": res.cycle_amplitude})
+    model, st, theta, drift, r, q = run(values, 1.0, 12.0)
+    eta = model.coefficients.eta
+    t = np.arange(1, len(theta) + 1) * 1e-3
+    mean, turns = whole_turn_mean_rate(t, theta)
+    assert st.status == "ok" and turns >= 1
+    assert np.max(np.abs(r / res.cycle_amplitude - 1.0)) < 1e-2
+    assert mean / eta == pytest.approx(1.0, abs=1e-3)
+    # the same balance with the common meander (the paper's pump): the trims' anisotropic
+    # pump turns the pattern directly (not through q, so the quadrature loop cannot remove
+    # it) by more than eta Omega: locked (docs/model.md 17.5)
+    common = GyroModel.from_parameters(ParameterSet({
+        "defects.density_amplitude": 1e-4, "defects.density_angle": 0.7,
+        "control.mode": "whole_angle"}))
+    res_c = balance(common.basis, common.config)
+    _, _, theta_c, _, _, q_c = run({"defects.density_amplitude": 1e-4,
+                                    "defects.density_angle": 0.7, "control.mode":
+                                    "whole_angle", "excitation.trim_voltages":
+                                    list(res_c.trim_voltages),
+                                    "control.amplitude_setpoint": res_c.cycle_amplitude},
+                                   1.0, 2.0)
+    assert np.max(np.abs(q_c)) < 1e-5
+    assert abs(theta_c[-1] - theta_c[0]) < 1e-2 * abs(eta) * 2.0
 
 
 # -- averaged vs full -----------------------------------------------------------------------

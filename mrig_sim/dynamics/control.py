@@ -380,13 +380,15 @@ class ControlLaw:
         return dc, ac
 
 
-def group_levels(dc_voltage: float, ac_voltage: float, trims) -> tuple[tuple[float, ...],
-                                                                        tuple[float, ...],
-                                                                        tuple[float, ...]]:
-    """Per group: DC level W + t_g [V], meander coefficient c_g = 2 V dW + dW^2 [V^2] and
-    mean V^2 P0_g = V^2 + c_g / 2 [V^2] (exact 0/1 meander)."""
+def group_levels(dc_voltage: float, ac_voltage: float, trims, isotropic_pump: bool = False
+                 ) -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
+    """Per group: DC level W + t_g [V], meander coefficient c_g = 2 V dW + dW^2 [V^2] (all
+    equal to their mean with ``isotropic_pump``) and mean V^2 P0_g = V^2 + c_g / 2 [V^2]
+    (exact 0/1 meander)."""
     levels = tuple(dc_voltage + float(t) for t in trims)
     meander = tuple(2.0 * v * ac_voltage + ac_voltage * ac_voltage for v in levels)
+    if isotropic_pump:
+        meander = (float(np.mean(meander)),) * len(levels)
     return levels, meander, tuple(v * v + 0.5 * c for v, c in zip(levels, meander))
 
 
@@ -408,7 +410,8 @@ def build_control(model, params) -> ControlLaw | None:
         raise ParameterError("control.mode: 'whole_angle' needs a pump "
                              "(excitation.ac_voltage > 0), got 0")
     return make_law(model.system, model.ideal_flow,
-                    group_levels(ex.dc_voltage, ex.ac_voltage, ex.trim_voltages),
+                    group_levels(ex.dc_voltage, ex.ac_voltage, ex.trim_voltages,
+                                 ex.isotropic_pump),
                     model.config.electrode_coverage,
                     setpoint=float(params["control.amplitude_setpoint"]),
                     amplitude_gain=float(params["control.amplitude_gain"]),

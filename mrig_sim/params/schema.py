@@ -110,6 +110,11 @@ SPECS: tuple[ParameterSpec, ...] = (
                   "DC trim of the four electrode groups (electrode j at 15 deg j is in group "
                   "j mod 4; group g sits at W + trim_g; each W + trim_g must lie in [0, 200] V)",
                   -200.0, 200.0, group="tuning", length=4),
+    ParameterSpec("excitation.isotropic_pump", "bool", False, "",
+                  "each group's meander amplitude dW_g set so that its pump coefficient "
+                  "2 (W + trim_g) dW_g + dW_g^2 is the groups' mean: the trims then change "
+                  "only the static 2n harmonic (docs/model.md 17.4); false: one dW for all "
+                  "groups (the paper's device)", group="tuning"),
     _f("excitation.detuning", -6.5e-4, "1",
        "pump detuning sigma1: pump frequency Lambda = (2 + sigma1) omega (omega at "
        "environment.reference_temperature); used when excitation.detuning_mode is 'fixed'", -0.1, 0.1, group="tuning"),
@@ -218,7 +223,7 @@ SPECS: tuple[ParameterSpec, ...] = (
     _f("control.amplitude_gain", 100.0, "1/s",
        "integral rate k_A of the amplitude loop (its closed-loop rate at low gain; stable "
        "below the limit of docs/model.md 17.3)", 0.0, 1e5, group="tuning"),
-    _f("control.quadrature_gain", 300.0, "1/s",
+    _f("control.quadrature_gain", 800.0, "1/s",
        "integral rate k_Q of the quadrature loop (stable for k_Q < |lambda_q| + 2 pi "
        "control.filter_bandwidth, docs/model.md 17.3)", 0.0, 1e5, group="tuning"),
     _f("control.filter_bandwidth", 200.0, "Hz",

@@ -195,7 +195,8 @@ def electrode_group_weights(mode_number: int, coverage: float) -> list[tuple[int
 
 
 def group_voltage_harmonics(model: str, dc_voltage: float, ac_voltage: float,
-                            trims: tuple[float, ...], mode_number: int, coverage: float
+                            trims: tuple[float, ...], mode_number: int, coverage: float,
+                            isotropic_pump: bool = False
                             ) -> tuple[tuple[float, float, float], tuple[float, ...],
                                        tuple[ElectrodeChannel, ...]]:
     """Mean V^2 harmonics over the groups and the channels the trims create.
@@ -208,7 +209,13 @@ def group_voltage_harmonics(model: str, dc_voltage: float, ac_voltage: float,
     if all(t == trims[0] for t in trims):
         volt2, higher = voltage_harmonics(model, dc_voltage + trims[0], ac_voltage)
         return volt2, higher, ()
-    per_group = [voltage_harmonics(model, dc_voltage + t, ac_voltage) for t in trims]
+    amplitudes = [ac_voltage] * len(trims)
+    if isotropic_pump:      # dW_g with 2 V_g dW_g + dW_g^2 = mean over the groups (17.4)
+        levels = [dc_voltage + t for t in trims]
+        c_bar = float(np.mean([2.0 * v * ac_voltage + ac_voltage ** 2 for v in levels]))
+        amplitudes = [math.sqrt(v * v + c_bar) - v for v in levels]
+    per_group = [voltage_harmonics(model, dc_voltage + t, dw) for t, dw in zip(trims,
+                                                                              amplitudes)]
     base = np.array([pg[0] for pg in per_group])                  # (4, 3)
     high = np.array([pg[1] for pg in per_group]).reshape(GROUP_COUNT, -1)
     volt2 = tuple(float(v) for v in base.mean(axis=0))

@@ -64,6 +64,7 @@ class Excitation:
     detuning: float = -6.5e-4
     detuning_mode: str = "tongue_center"
     trim_voltages: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    isotropic_pump: bool = False    # per-group meander amplitude: equal pump on every group
 
     def __post_init__(self) -> None:
         _validate(self, "excitation")

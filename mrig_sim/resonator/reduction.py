@@ -280,6 +280,7 @@ class ModalCoefficients:
     trim_voltages: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
     coverage: float = 1.0
     electrode_channels: tuple[ElectrodeChannel, ...] = ()
+    isotropic_pump: bool = False        # excitation.isotropic_pump (docs/model.md 17.4)
 
     def with_voltages(self, dc_voltage: float, ac_voltage: float,
                       trim_voltages: tuple[float, ...] | None = None) -> ModalCoefficients:
@@ -288,7 +289,7 @@ class ModalCoefficients:
         trims = self.trim_voltages if trim_voltages is None else tuple(trim_voltages)
         volt2, higher, channels = group_voltage_harmonics(
             self.electrostatics_model, dc_voltage, ac_voltage, trims, self.mode_number,
-            self.coverage)
+            self.coverage, self.isotropic_pump)
         return replace(self, voltage_squared=volt2, meander_harmonics=higher,
                        trim_voltages=trims, electrode_channels=channels)
 
@@ -439,7 +440,7 @@ def modal_coefficients(basis: ReducedBasis, quality_factor: float, excitation: E
     trims = tuple(excitation.trim_voltages)
     volt2, higher, channels = group_voltage_harmonics(
         electrostatics_model, excitation.dc_voltage, excitation.ac_voltage, trims,
-        basis.mode_number, electrode_coverage)
+        basis.mode_number, electrode_coverage, excitation.isotropic_pump)
     if electrostatics_model == "exact":
         e2 = exact_hessian_at_rest(defects.gap_amplitude, defects.gap_angle)
     else:
@@ -458,7 +459,7 @@ def modal_coefficients(basis: ReducedBasis, quality_factor: float, excitation: E
         damping_angle=defects.damping_angle, gap_amplitude=defects.gap_amplitude,
         gap_angle=defects.gap_angle, electrostatics_model=electrostatics_model,
         meander_harmonics=higher, trim_voltages=trims, coverage=float(electrode_coverage),
-        electrode_channels=channels)
+        electrode_channels=channels, isotropic_pump=bool(excitation.isotropic_pump))
 
 
 def coefficients_for(config: ResonatorConfig,
