@@ -280,3 +280,21 @@ def test_saturated_start_up_flags_and_stays_finite():
     assert np.all(np.isfinite(st.state)) and np.all(np.isfinite(st.loop_state))
     assert model.control.saturated(st.loop_state) == []
     assert orbital_elements(st.state).major == pytest.approx(0.4, rel=1e-3)
+
+
+def test_simulate_json_and_full_model_carry_the_loops():
+    from mrig_sim.sensor.profiles import parse_profile  # noqa: PLC0415
+    from mrig_sim.sensor.run import simulate  # noqa: PLC0415
+
+    params = ParameterSet({"control.mode": "whole_angle", "initial.amplitude": 0.4,
+                           "noise.thermomechanical": False})
+    avg = simulate(params, parse_profile("constant:5"), 0.2, 1000.0).summary
+    ctrl = avg["control"]
+    assert ctrl["mode"] == "whole_angle" and ctrl["saturated"] == []
+    assert abs(ctrl["amplitude_error"]) < 1e-3 and len(ctrl["group_dc_voltages_v"]) == 4
+    assert avg["analytic_law"] == "whole_angle"
+    # the fast ODE with the loops (a few fast periods: it runs at the real parameters)
+    full = simulate(params, parse_profile("constant:5"), 2e-6, 1e6, model="full")
+    assert full.status == "ok" and np.all(np.isfinite(full.state))
+    assert full.summary["control"]["mode"] == "whole_angle"
+    assert np.max(np.abs(full.major - 0.4)) < 1e-3

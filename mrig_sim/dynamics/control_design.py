@@ -12,7 +12,7 @@ import numpy as np
 from scipy.optimize import fsolve
 
 from .control import ControlLaw, control_rhs
-from .precession import pumped_standing_wave
+from .precession import PrecessionPrediction, pumped_standing_wave
 from .slow_flow import SlowFlow
 
 #: relative finite-difference step of the closed-loop Jacobian
@@ -112,3 +112,14 @@ def critical_gain(flow: SlowFlow, law: ControlLaw, loop: str, upper: float = 1e6
         mid = 0.5 * (lo + hi)
         lo, hi = (lo, mid) if grows(mid) else (mid, hi)
     return 0.5 * (lo + hi)
+
+
+def whole_angle_prediction(model) -> PrecessionPrediction:
+    """First-order drift law under whole-angle control (docs/model.md 17.5): the quadrature
+    loop removes the split-induced drift, the damping mismatch's stays (Lynch):
+    theta' = eta Omega + F sin 2 (theta - n phi_d), F = omega delta / (4 Q)."""
+    c = model.coefficients
+    f = c.omega * c.damping_mismatch * float(np.mean(c.damping)) / 4.0
+    angle = (c.mode_number * c.damping_angle) % math.pi
+    return PrecessionPrediction(c.eta, float(f), float(angle), float(model.control.setpoint),
+                                math.nan)

@@ -451,7 +451,7 @@ class GyroNode(RateSubscription, ParameterRules, Node):
         level = worst_level(*levels)
         message = "; ".join(messages) if messages else health.message
         last_in = self._topic_input.last_input_time
-        values = resonator_values(sample, params, core.model) + [
+        values = resonator_values(sample, params, core.model) + core.control_values() + [
             ("rate input source", params["rate_input.source"]),
             ("rate input", self._sub.topic_name if self._sub is not None
              else params["rate_input.profile"]),

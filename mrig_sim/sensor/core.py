@@ -114,6 +114,7 @@ class GyroCore:
         self._model = model if model is not None else GyroModel.from_parameters(self._params)
         self._stepper = SlowFlowStepper(self._model.flow, self._model.initial_state(),
                                         self._model.max_step)
+        self._stepper.set_control(self._model.control)     # whole-angle loops (or None)
         self._readout = GyroReadout(self._model.coefficients.eta,
                                     self._model.coefficients.mode_number, self._stepper.state)
         self.time = 0.0
@@ -240,6 +241,7 @@ class GyroCore:
         old = self._params
         self._params, self._model = new, model
         self._stepper.set_flow(model.flow)
+        self._stepper.set_control(model.control)      # loop states kept while it runs
         self._stepper.max_step = model.max_step
         if model.coefficients.eta != self._readout.eta:
             self._readout.set_eta(model.coefficients.eta)
@@ -357,6 +359,45 @@ class GyroCore:
                       angle_variance=min(angle_var, MAX_VARIANCE),
                       status=status, valid=valid, validity=validity)
 
+    def control_saturated(self) -> list[str]:
+        """Loops at a saturation limit now (empty in open loop or when none is)."""
+        law = self._stepper.control
+        return law.saturated(self._stepper.loop_state) if law is not None else []
+
+    def control_state(self) -> dict:
+        """The loops now (``simulate --json`` key ``control``): mode, set-point and filtered
+        error [gap fraction], filtered quadrature [gap fraction], commands (u_A [1], u_Q
+        [V^2]), the group voltages realising them [V] and the saturated loops."""
+        law = self._stepper.control
+        out: dict = {"mode": str(self._params["control.mode"])}
+        if law is None:
+            return out
+        loop = self._stepper.loop_state
+        u_a, u_q = law.commands(loop)
+        dc, ac = law.group_voltages(self._stepper.state, loop)
+        return out | {"amplitude_setpoint": law.setpoint,
+                      "amplitude_error": float(loop[0]) - law.setpoint,
+                      "quadrature_filtered": float(loop[1]), "pump_command": u_a,
+                      "quadrature_command_v2": u_q, "group_dc_voltages_v": dc,
+                      "group_meander_amplitudes_v": ac, "saturated": self.control_saturated()}
+
+    def control_values(self) -> list[tuple[str, object]]:
+        """Key-values of the control loops for /diagnostics."""
+        st = self.control_state()
+        values: list[tuple[str, object]] = [("control mode", st["mode"])]
+        if len(st) == 1:
+            return values
+        return values + [
+            ("amplitude setpoint", st["amplitude_setpoint"]),
+            ("amplitude error (filtered)", st["amplitude_error"]),
+            ("quadrature (filtered)", st["quadrature_filtered"]),
+            ("pump command u_A", st["pump_command"]),
+            ("quadrature command u_Q [V^2]", st["quadrature_command_v2"]),
+            ("group DC voltages [V]", " ".join(f"{v:.6g}" for v in st["group_dc_voltages_v"])),
+            ("group meander amplitudes [V]",
+             " ".join(f"{v:.6g}" for v in st["group_meander_amplitudes_v"])),
+            ("control saturated", " ".join(st["saturated"]) or "none")]
+
     def _range(self) -> float:
         return float(self._params["readout.output_range"])
 
@@ -381,6 +422,13 @@ class GyroCore:
         ERROR ``overrun`` when the compute budget cut a step short."""
         health = assess_health(sample.reading, sample.status, self._model.rest_growth_rate,
                                sample.validity)
+        saturated = self.control_saturated()
+        if saturated and health.level == "OK":
+            health = Health("WARN", health.messages)
+        if saturated:
+            health = Health(health.level, tuple(health.messages) + (
+                f"control: {' and '.join(saturated)} loop saturated (actuator voltages at "
+                f"the limit of the voltage range; the loop holds its command there)",))
         if sample.status != "overrun":
             return health
         return Health("ERROR", (f"overrun: the compute budget cut integration steps short "

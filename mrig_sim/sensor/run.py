@@ -170,8 +170,11 @@ def simulate(params: Mapping[str, object], profile: RateProfile, duration: float
             progress(t1)
         if status != "ok":
             break
-    return _result(gyro, profile, duration, times[:len(states)], np.array(states),
-                   np.array(angles), np.array(rates), status)
+    res = _result(gyro, profile, duration, times[:len(states)], np.array(states),
+                  np.array(angles), np.array(rates), status)
+    res.summary["control"] = {"mode": "whole_angle" if gyro.control is not None
+                              else "open_loop"}
+    return res
 
 
 def _simulate_core(params: Mapping[str, object], profile: RateProfile, duration: float,
@@ -198,6 +201,7 @@ def _simulate_core(params: Mapping[str, object], profile: RateProfile, duration:
     rows: list[tuple] = []
     t_prev = 0.0
     status = "ok"
+    saturated_samples = 0
     for k in range(n_out + 1):
         t = int(round(k * period_ns)) / 1e9
         if k > 0:
@@ -209,6 +213,7 @@ def _simulate_core(params: Mapping[str, object], profile: RateProfile, duration:
         rows.append((t, float(profile.rate(t)), s.true_angle, *core.state, r.modal_angle,
                      r.major, r.quadrature, r.energy, r.estimated_angle, r.estimated_rate,
                      r.contact_amplitude, s.rate_variance, s.angle_variance, float(s.valid)))
+        saturated_samples += bool(core.control_saturated())
         if progress is not None:
             progress(t)
         if status != "ok":
@@ -222,6 +227,9 @@ def _simulate_core(params: Mapping[str, object], profile: RateProfile, duration:
         status=status, message="", rate_variance=arr[:, 14], angle_variance=arr[:, 15],
         valid=arr[:, 16].astype(bool))
     _finish(res, duration)
+    # the loops at the end of the run (docs/model.md 17); open loop: the mode only
+    res.summary["control"] = core.control_state() | (
+        {"saturated_samples": saturated_samples} if core.model.control is not None else {})
     return res
 
 
@@ -287,7 +295,8 @@ def summarize(res: RunResult, duration: float) -> dict:
         "lock_in_rate_rad_s": prediction.lock_in_rate,
         "drift_amplitude_rad_s": prediction.drift_amplitude,
         "paper_precession_rate_rad_s": paper,
-        "analytic_law": "adler" if math.isfinite(prediction.drift_amplitude) else "eq4.7",
+        "analytic_law": ("whole_angle" if res.model.control is not None else "adler")
+        if math.isfinite(prediction.drift_amplitude) else "eq4.7",
         "analytic_linear_rate_rad_s": (coeffs.eta * seg["true_rate_rad_s"] if seg else math.nan),
         "rate_segment": seg,
         "energy": float(res.energy[-1]),
@@ -321,6 +330,8 @@ def _full_advancer(gyro: GyroModel, x0: np.ndarray,
                    np.random.default_rng([int(params["seed"]), THERMAL_STREAM]))
     w, nu = system.omega, system.nu
     y = np.array([x0[0], x0[2], nu * x0[1], nu * x0[3]])   # psi = 0 at t = 0
+    if gyro.control is not None:
+        return _full_controlled_advancer(gyro, x0, y, thermal)
     holder = {"y": y, "tau": 0.0}
 
     def slow(yv: np.ndarray, tau: float) -> np.ndarray:
@@ -354,3 +365,60 @@ def _full_advancer(gyro: GyroModel, x0: np.ndarray,
             return tuple(slow(holder["y"], holder["tau"]))
 
     return Full()
+
+
+def _full_controlled_advancer(gyro: GyroModel, x0: np.ndarray, y: np.ndarray,
+                              thermal) -> _Advancer:
+    """``--model full`` under whole_angle: the fast modal ODE with the loops' actuator forces
+    and the loop states (:func:`~mrig_sim.dynamics.control.full_controlled_rhs`); DOP853,
+    or with the thermal force fixed-step RK4 (32 steps per period, force held per step as in
+    :func:`~mrig_sim.dynamics.noise.integrate_fast_with_noise`)."""
+    from mrig_sim.dynamics.control import full_controlled_rhs  # noqa: PLC0415
+    from mrig_sim.dynamics.noise import FAST_STEPS_PER_PERIOD  # noqa: PLC0415
+
+    system, law = gyro.system, gyro.control
+    w, nu = system.omega, system.nu
+    holder = {"y": np.concatenate([y, law.initial_loop_state(x0)]), "tau": 0.0}
+
+    class FullControlled:
+        def __call__(self, t0, t1, r0, r1):
+            tau0, tau1 = w * t0, w * t1
+
+            def rhs(tau, yy, acc=None):
+                frac = (tau - tau0) / (tau1 - tau0)
+                out = full_controlled_rhs(system, law, tau, yy, (r0 + (r1 - r0) * frac) / w)
+                if acc is not None:
+                    out[2:4] += acc
+                return out
+
+            if thermal is None:
+                sol = solve_ivp(rhs, (tau0, tau1), holder["y"], method="DOP853", rtol=1e-10,
+                                atol=1e-12)
+                holder["y"] = sol.y[:, -1]
+            else:
+                count = max(1, math.ceil((tau1 - tau0) * FAST_STEPS_PER_PERIOD
+                                         / (2.0 * math.pi)))
+                h = (tau1 - tau0) / count
+                forces = (thermal[1].standard_normal((count, 2)) @ (
+                    thermal[0].T / math.sqrt(h))) @ system.mass_inverse.T
+                yy = holder["y"]
+                for i in range(count):
+                    t, acc = tau0 + i * h, forces[i]
+                    k0 = rhs(t, yy, acc)
+                    k1 = rhs(t + 0.5 * h, yy + 0.5 * h * k0, acc)
+                    k2 = rhs(t + 0.5 * h, yy + 0.5 * h * k1, acc)
+                    k3 = rhs(t + h, yy + h * k2, acc)
+                    yy = yy + (h / 6.0) * (k0 + 2.0 * (k1 + k2) + k3)
+                holder["y"] = yy
+            holder["tau"] = tau1
+            if not rim_amplitude(self.state()) < 1.0:      # orientation-invariant, also NaN
+                return "contact"
+            return "ok"
+
+        def state(self):
+            yv, psi = holder["y"], nu * holder["tau"]
+            c, s = math.cos(psi), math.sin(psi)
+            return (yv[0] * c - yv[2] / nu * s, yv[0] * s + yv[2] / nu * c,
+                    yv[1] * c - yv[3] / nu * s, yv[1] * s + yv[3] / nu * c)
+
+    return FullControlled()
