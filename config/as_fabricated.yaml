@@ -3,7 +3,7 @@
 # damping mismatch of 1e-5 -- balanced by the four electrode-group trims that
 # `mrig-sim balance --config config/as_fabricated.yaml` computes (Adler drift amplitude F on
 # the pumped cycle 495.5 -> 1e-11 rad/s; small-amplitude split 93.03 -> 2.77 Hz).
-# Open loop: the whole_angle control mode of issue 9 is not implemented yet.  Measured drift
+# Open loop (whole_angle with an isotropic pump: config/realistic.yaml).  Measured drift
 # figures: README, "Electronic balancing".
 #   mrig-sim simulate --config config/as_fabricated.yaml --rate-profile constant:20 ...
 mrig_gyro:
