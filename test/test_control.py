@@ -298,3 +298,35 @@ def test_simulate_json_and_full_model_carry_the_loops():
     assert full.status == "ok" and np.all(np.isfinite(full.state))
     assert full.summary["control"]["mode"] == "whole_angle"
     assert np.max(np.abs(full.major - 0.4)) < 1e-3
+
+
+def test_whole_angle_arw_matches_allan_deviation():
+    # issue 10 remainder: the thermomechanical ARW under the loops.  Predicted by the
+    # closed-loop phase reduction; at the open-loop cycle amplitude it is section 11's derived
+    # whole-angle value 4.55e-6 rad/s^0.5 (half the open-loop 8.96e-6).  Simulated: overlapping
+    # ADEV sqrt(tau) of the angle output, tau = 0.1-1 s, 39 s at 200 Hz, readout noise off
+    # (a few % standard error; 15 % as in test_noise_thermal)
+    import allantools  # noqa: PLC0415
+
+    from mrig_sim.dynamics.control_design import whole_angle_arw  # noqa: PLC0415
+    from mrig_sim.sensor.core import GyroCore, thermal_diffusion  # noqa: PLC0415
+
+    open_amp = 0.449328378299704         # the open-loop pumped cycle (section 6)
+    params = ParameterSet({"control.mode": "whole_angle", "control.amplitude_setpoint":
+                           open_amp, "initial.amplitude": open_amp, "noise.readout": False,
+                           "publish_rate": 200.0, "seed": 1})
+    core = GyroCore(params)
+    pred = whole_angle_arw(core.model, thermal_diffusion(core.model, params))
+    assert pred["closed_loop"] == pytest.approx(4.5535e-6, rel=1e-3)
+    assert pred["closed_loop"] == pytest.approx(pred["ideal_loops"], rel=1e-9)
+    angle = np.empty(8000)
+    for k in range(len(angle)):
+        core.advance(5e-3, 0.0)
+        s = core.sample()
+        angle[k] = s.reading.estimated_angle
+    # the reported white rate variance is the closed-loop ARW^2 / dt (factor 1)
+    assert s.rate_variance == pytest.approx(pred["closed_loop"] ** 2 / 5e-3, rel=0.02)
+    taus = np.array([0.1, 0.2, 0.5, 1.0])
+    tau, adev, _, _ = allantools.oadev(angle[200:], rate=200.0, data_type="phase", taus=taus)
+    sim = float(np.exp(np.mean(np.log(adev * np.sqrt(tau)))))
+    assert sim == pytest.approx(pred["closed_loop"], rel=0.15)     # measured 0.994

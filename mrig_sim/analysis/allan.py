@@ -99,7 +99,16 @@ def predicted_adev(params: Mapping[str, object], tau: np.ndarray) -> tuple[np.nd
                                      float(params["environment.temperature"]),
                                      model.coefficients.modal_mass)
         amp = pred["amplitude"]
-        arw2 += pred["open_loop"] ** 2
+        thermal = pred["open_loop"]
+        if model.control is not None:       # whole-angle loops (docs/model.md 17.7)
+            from mrig_sim.dynamics.control_design import whole_angle_arw  # noqa: PLC0415
+            from mrig_sim.dynamics.noise import slow_flow_diffusion  # noqa: PLC0415
+
+            closed = whole_angle_arw(model, slow_flow_diffusion(
+                model.system, model.config.geometry.gap,
+                float(params["environment.temperature"]), model.coefficients.modal_mass))
+            amp, thermal = closed["amplitude"], closed["closed_loop"]
+        arw2 += thermal ** 2
     var += arw2 / tau
     var += (FLICKER_FLOOR * float(params["noise.bias_instability"])) ** 2
     var += float(params["noise.rate_random_walk"]) ** 2 * tau / 3.0

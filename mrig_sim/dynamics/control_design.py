@@ -123,3 +123,25 @@ def whole_angle_prediction(model) -> PrecessionPrediction:
     angle = (c.mode_number * c.damping_angle) % math.pi
     return PrecessionPrediction(c.eta, float(f), float(angle), float(model.control.setpoint),
                                 math.nan)
+
+
+def whole_angle_arw(model, diffusion: np.ndarray) -> dict[str, float]:
+    """Thermomechanical ARW [rad/s^0.5] under the loops, predicted (docs/model.md 17.7).
+
+    ``closed_loop``: linear-noise phase reduction of the closed loop (slow flow + loop states)
+    at the operating point: ``w`` the left null vector of the 8x8 Jacobian normalised on the
+    pattern rotation, D_theta = w_x^T B B^T w_x (the noise enters the slow state only), ARW =
+    sqrt(D_theta)/|eta|; ``ideal_loops``: the limit of loops faster than the noise's effect,
+    sigma_b / (r_set |eta|) (section 11's whole-angle value at the set-point amplitude)."""
+    law = model.control
+    jac = closed_loop_jacobian(model.ideal_flow, law)
+    vals, left = np.linalg.eig(jac.T)
+    w = left[:, int(np.argmin(np.abs(vals)))].real
+    a, m, b, n = law.operating_point
+    w = w / float(w[:4] @ np.array([-b, -n, a, m]))
+    bw = diffusion.T @ w[:4]
+    cov = diffusion @ diffusion.T
+    eta = abs(model.coefficients.eta)
+    return {"closed_loop": math.sqrt(float(bw @ bw)) / eta,
+            "ideal_loops": math.sqrt(float(cov[2, 2])) / (law.setpoint * eta),
+            "amplitude": law.setpoint}

@@ -314,8 +314,10 @@ class GyroCore:
             validity = "ok"
         if self._overrun and validity == "ok":
             validity = "overrun"          # the compute budget cut a step since the last sample
-        if validity == "ok" and self._thermal_coef > 0.0 and (
+        if validity == "ok" and self._thermal_coef > 0.0 and self._model.control is None and (
                 self._factor_time is None or self.time - self._factor_time >= FACTOR_PERIOD):
+            # (under whole_angle the factor is 1: the closed-loop phase reduction gives
+            # exactly sigma^2 / r^2, docs/model.md 17.7)
             self._thermal_factor = angle_diffusion_factor(self._model.flow, xhat,
                                                           self._diffusion)
             self._factor_time = self.time
