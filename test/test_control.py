@@ -259,27 +259,38 @@ def test_unreachable_setpoint_is_refused():
                                                 "excitation.ac_voltage": 2.0}))
 
 
-def test_saturated_start_up_flags_and_stays_finite():
-    # from 0.05 of the gap the amplitude loop asks for more pump than the range allows: the
-    # command sits at its limit (anti-windup) and the flag is set; later it unsaturates
-    model = GyroModel.from_parameters(ParameterSet({"control.mode": "whole_angle",
-                                                    "initial.amplitude": 0.05}))
-    st = SlowFlowStepper(model.flow, model.initial_state(), model.max_step)
-    st.set_control(model.control)
+def test_saturation_flags_and_stays_finite():
+    # from 0.05 of the gap (pump command at power-on: the predicted operating value u_A*) the
+    # amplitude loop winds up during the build-up and asks for more pump than the voltage
+    # range gives: the command sits at its limit (anti-windup), flagged, every group voltage
+    # in [0, 200] V, the health WARN names the loop; later it unsaturates and settles
+    from mrig_sim.sensor.core import GyroCore  # noqa: PLC0415
+
+    params = ParameterSet({"control.mode": "whole_angle", "initial.amplitude": 0.05,
+                           "noise.thermomechanical": False, "noise.readout": False})
+    core = GyroCore(params)
+    law = core.model.control
+    assert core._stepper.loop_state[2] == law.operating_pump
     seen = 0
     for _ in range(600):
-        st.step(1e-3, 0.0)
-        if model.control.saturated(st.loop_state):
+        core.advance(1e-3, 0.0)
+        sample = core.sample()
+        loop = core._stepper.loop_state
+        assert np.all(np.isfinite(core.state)) and np.all(np.isfinite(loop))
+        if core.control_saturated():
             seen += 1
-            assert model.control.saturated(st.loop_state) == ["amplitude"]
+            assert core.control_saturated() == ["amplitude"]
             # the integrator may pass the limit within one RK4 step; the command is clipped
-            assert model.control.commands(st.loop_state)[0] == model.control.pump_limits[1]
-            dc, ac = model.control.group_voltages(st.state, st.loop_state)
+            assert law.commands(loop)[0] == law.pump_limits[1]
+            dc, ac = law.group_voltages(core.state, loop)
             assert all(0.0 <= v and v + a <= 200.0 + 1e-9 for v, a in zip(dc, ac))
-    assert seen >= 3            # 4 ms of the build-up (measured)
-    assert np.all(np.isfinite(st.state)) and np.all(np.isfinite(st.loop_state))
-    assert model.control.saturated(st.loop_state) == []
-    assert orbital_elements(st.state).major == pytest.approx(0.4, rel=1e-3)
+            health = core.health(sample)
+            assert health.level != "OK"
+            assert any("amplitude loop saturated" in m for m in health.messages)
+            assert core.control_state()["saturated"] == ["amplitude"]
+    assert seen >= 3
+    assert core.control_saturated() == []
+    assert orbital_elements(core.state).major == pytest.approx(0.4, rel=1e-3)
 
 
 def test_simulate_json_and_full_model_carry_the_loops():

@@ -224,6 +224,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
               f"the recorded r, q)")
         print(f"energy / quadrature    {s['energy']:.6e} / {s['quadrature']:+.3e}")
         print(f"rim amplitude max      {s['amplitude_max']:.4f} of the gap")
+        ctrl = s.get("control", {})
+        if "amplitude_setpoint" in ctrl:          # whole_angle loops (docs/model.md 17)
+            print(f"control (whole_angle)  r set-point {ctrl['amplitude_setpoint']:.4f}, "
+                  f"error {ctrl['amplitude_error']:+.2e}, q {ctrl['quadrature_filtered']:+.2e}, "
+                  f"u_A {ctrl['pump_command']:+.4f}, u_Q {ctrl['quadrature_command_v2']:+.4g} "
+                  f"V^2, saturated: {' '.join(ctrl['saturated']) or 'none'}")
     if result.status == "contact":
         print(f"mrig-sim: {result.message}", file=sys.stderr)
     return 0

@@ -48,6 +48,7 @@ PACKED_SIZE = P_FIELDS + 3 * FIELD_SIZE
 LOOP_STATES = 4
 
 
+
 @njit(cache=True)
 def control_rhs(x0, x1, x2, x3, c0, c1, c2, c3, p):
     """The control law: added slow-flow derivatives and loop-state derivatives [1/s].
@@ -335,11 +336,12 @@ class ControlLaw:
                                                                                   self)))))
 
     def initial_loop_state(self, x: np.ndarray) -> np.ndarray:
-        """(r_f, q_f, u_A, u_Q) at power-on: the filters at the current r, q, commands 0."""
+        """(r_f, q_f, u_A, u_Q) at power-on: the filters at the current r, q, the pump command
+        at the predicted operating value u_A* (feed-forward), the quadrature command 0."""
         from .orbital import orbital_elements  # noqa: PLC0415
 
         el = orbital_elements(np.asarray(x, dtype=float))
-        return np.array([el.major, el.quadrature, 0.0, 0.0])
+        return np.array([el.major, el.quadrature, self.operating_pump, 0.0])
 
     def commands(self, loop: np.ndarray) -> tuple[float, float]:
         """Actuator commands (u_A [1], u_Q [V^2]) after saturation."""
