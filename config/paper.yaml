@@ -24,3 +24,6 @@ mrig_gyro:
       ac_voltage: 4.0
       trim_voltages: [0.0, 0.0, 0.0, 0.0]
       detuning_mode: 'tongue_center'
+      isotropic_pump: false
+    control:
+      mode: 'open_loop'

@@ -341,3 +341,29 @@ def test_whole_angle_arw_matches_allan_deviation():
     tau, adev, _, _ = allantools.oadev(angle[200:], rate=200.0, data_type="phase", taus=taus)
     sim = float(np.exp(np.mean(np.log(adev * np.sqrt(tau)))))
     assert sim == pytest.approx(pred["closed_loop"], rel=0.15)     # measured 0.994
+
+
+@pytest.mark.parametrize("model_name", ["exact", "quartic"])
+def test_isotropic_pump_leaves_only_static_trim_harmonics(table1_basis, model_name):
+    # dW_g = sqrt(V_g^2 + c_bar) - V_g: every group's pump coefficient is c_bar, so the rim
+    # harmonics of the trims have no pumped part, and the groups' mean P0, P1 are those of the
+    # common meander exactly (both are linear in c_g); docs/model.md 17.4
+    trims = (1.3, -0.4, -2.1, 0.7)
+    common = modal_coefficients(table1_basis, 68230.0, Excitation(10.0, 4.0,
+                                trim_voltages=trims), Defects(), 1.0, model_name)
+    iso = modal_coefficients(table1_basis, 68230.0, Excitation(10.0, 4.0, trim_voltages=trims,
+                             isotropic_pump=True), Defects(), 1.0, model_name)
+    assert any(abs(ch.voltage_squared[1]) > 1.0 for ch in common.electrode_channels)
+    for ch in iso.electrode_channels:          # no pump (sin Lambda t) part in any harmonic
+        assert abs(ch.voltage_squared[1]) < 1e-12 * 100.0
+    assert iso.voltage_squared[1] == pytest.approx(common.voltage_squared[1], rel=1e-12)
+    if model_name == "exact":
+        for ch in iso.electrode_channels:      # nor any meander harmonic (exact meander)
+            assert abs(ch.voltage_squared[2]) < 1e-12 and all(abs(v) < 1e-10 for v in ch.higher)
+        assert iso.voltage_squared[0] == pytest.approx(common.voltage_squared[0], rel=1e-12)
+        # the static 2n harmonic: P0_g = V_g^2 + c_bar/2, so v_c = A_1 (V_0^2 - V_2^2)
+        # (with the common meander the c_g/2 differences add to it)
+        levels = [10.0 + t for t in trims]
+        cos2 = next(ch for ch in iso.electrode_channels if ch.order == 2 and not ch.sine)
+        assert cos2.voltage_squared[0] == pytest.approx(
+            ctl.electrode_harmonic_weight(1.0) * (levels[0] ** 2 - levels[2] ** 2), rel=1e-9)

@@ -8,7 +8,7 @@ message naming the parameter and its allowed range.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 from mrig_sim.params import SPECS_BY_NAME, ParameterSet, validate_value
 from mrig_sim.params.values import check_geometry, check_group_voltages
@@ -147,10 +147,9 @@ class ResonatorConfig:
         if e_scale != 1.0 and excitation.detuning_mode == "fixed":
             # a fixed pump keeps its physical frequency (2 + sigma1) omega(T_ref) while the
             # natural frequency moves as sqrt(E): the trim goes stale
-            excitation = Excitation(
-                dc_voltage=excitation.dc_voltage, ac_voltage=excitation.ac_voltage,
-                detuning=(2.0 + excitation.detuning) / e_scale ** 0.5 - 2.0,
-                detuning_mode="fixed")
+            # (replace: the trims and the pump mode are kept)
+            excitation = replace(excitation,
+                                 detuning=(2.0 + excitation.detuning) / e_scale ** 0.5 - 2.0)
         return cls(geometry=group("geometry", Geometry), material=material,
                    mode_number=p["resonator.mode_number"],
                    quality_factor=p["resonator.quality_factor"] * q_scale,
