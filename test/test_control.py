@@ -367,3 +367,17 @@ def test_isotropic_pump_leaves_only_static_trim_harmonics(table1_basis, model_na
         cos2 = next(ch for ch in iso.electrode_channels if ch.order == 2 and not ch.sine)
         assert cos2.voltage_squared[0] == pytest.approx(
             ctl.electrode_harmonic_weight(1.0) * (levels[0] ** 2 - levels[2] ** 2), rel=1e-9)
+
+
+def test_loop_rates_enter_the_node_compute_budget():
+    # a 10 kHz demodulator filter puts a closed-loop pole near 2 pi 10 kHz: the sub-step
+    # rule follows it (6.4e-6 s), 1.6e5 sub-steps per second: refused by the node's budget,
+    # naming the parameter (the stepper uses the same bound, so the prediction holds)
+    from mrig_sim.sensor.budget import check_node_budget  # noqa: PLC0415
+
+    params = ParameterSet({"control.mode": "whole_angle", "control.filter_bandwidth": 1e4})
+    model = GyroModel.from_parameters(params)
+    with pytest.raises(ParameterError, match=r"control\.filter_bandwidth"):
+        check_node_budget(model, params)
+    check_node_budget(GyroModel.from_parameters(ParameterSet({"control.mode": "whole_angle"})),
+                      ParameterSet({"control.mode": "whole_angle"}))      # defaults: fine

@@ -81,7 +81,8 @@ def substep_length(rho: float, max_step: float) -> float:
     return min(max_step, STABILITY_FRACTION / rho) if rho > 0.0 else max_step
 
 
-def predicted_step_cost(flow, state, max_step: float, max_rate: float) -> StepCost:
+def predicted_step_cost(flow, state, max_step: float, max_rate: float,
+                        extra_rho: float = 0.0) -> StepCost:
     """The cost of integrating ``flow`` from ``state`` with base rates up to ``max_rate``.
 
     ``rho`` = 1.25 ||J(state, max_rate)||_2, the stepper's own bound, so that the prediction
@@ -94,6 +95,7 @@ def predicted_step_cost(flow, state, max_step: float, max_rate: float) -> StepCo
             rho = math.inf
         else:
             rho = RHO_MARGIN * float(np.linalg.norm(jac, 2))
+    rho = max(rho, float(extra_rho))        # the whole-angle loops' own bound (control.py)
     h = substep_length(rho, float(max_step))
     limited = "max_step" if (h == float(max_step) and math.isfinite(rho)) else "stiffness"
     return StepCost(rho=rho, substep=h, limited_by=limited)

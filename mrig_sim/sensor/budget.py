@@ -46,8 +46,10 @@ _NODE_COST_NAMES = ("publish_rate", "rate_input.max_rate")
 
 def model_cost(model, params):
     """Predicted :class:`~mrig_sim.dynamics.budget.StepCost` of ``model`` under ``params``."""
+    law = getattr(model, "control", None)
     return predicted_step_cost(model.flow, model.initial_state(), model.max_step,
-                               float(params["rate_input.max_rate"]))
+                               float(params["rate_input.max_rate"]),
+                               law.spectral_radius(model.flow) if law is not None else 0.0)
 
 
 def budget_problem(model, params) -> str:
