@@ -49,6 +49,8 @@ mrig_gyro:
       ac_voltage: 4.0  # [V] [0, 200]
       # DC trim of the four electrode groups (electrode j at 15 deg j is in group j mod 4; group g sits at W + trim_g; each W + trim_g must lie in [0, 200] V)
       trim_voltages: [0.0, 0.0, 0.0, 0.0]  # [V] 4 values, each in [-200, 200]
+      # each group's meander amplitude dW_g set so that its pump coefficient 2 (W + trim_g) dW_g + dW_g^2 is the groups' mean: the trims then change only the static 2n harmonic (docs/model.md 17.4); false: one dW for all groups (the paper's device)
+      isotropic_pump: false  # true or false
       # pump detuning sigma1: pump frequency Lambda = (2 + sigma1) omega (omega at environment.reference_temperature); used when excitation.detuning_mode is 'fixed'
       detuning: -6.5e-04  # [-] [-0.1, 0.1]
       # 'tongue_center': the pump tracks twice the electrostatically softened natural frequency (drive PLL); 'fixed': use excitation.detuning
@@ -110,6 +112,17 @@ mrig_gyro:
       bandwidth: 100.0  # [Hz] (0, 100000]
       # full scale of the rate output; larger values are clipped
       output_range: 100.0  # [rad/s] (0, 10000]
+    control:
+      # 'open_loop': the paper's device (pump only); 'whole_angle': amplitude loop on the pump depth and quadrature loop on the 2n-harmonic group DC voltages
+      mode: 'open_loop'  # one of 'open_loop', 'whole_angle'
+      # major semi-axis r held by the amplitude loop (fraction of the gap)
+      amplitude_setpoint: 0.4  # [-] (0, 0.9]
+      # integral rate k_A of the amplitude loop (its closed-loop rate at low gain; stable below the limit of docs/model.md 17.3)
+      amplitude_gain: 100.0  # [1/s] [0, 100000]
+      # integral rate k_Q of the quadrature loop (stable for k_Q < |lambda_q| + 2 pi control.filter_bandwidth, docs/model.md 17.3)
+      quadrature_gain: 800.0  # [1/s] [0, 100000]
+      # -3 dB bandwidth of the loops' first-order demodulator low-pass (the loop delay)
+      filter_bandwidth: 200.0  # [Hz] [1, 10000]
     integration:
       # largest internal RK4 step of the slow flow (a smaller one is used automatically when the linearised dynamics needs it)
       max_step: 2.5e-04  # [s] [1e-07, 0.01]

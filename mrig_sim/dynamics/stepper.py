@@ -42,6 +42,8 @@ import warnings
 import numpy as np
 
 from . import kernel as _kernel
+
+from .control import ControlLaw, controlled_rhs, controlled_substep
 from .errors import NonFiniteInputError
 from .orbital import rim_amplitude
 from .slow_flow import MONOMIALS, SlowFlow
@@ -134,6 +136,11 @@ class SlowFlowStepper:
             use_kernel = os.environ.get("MRIG_SIM_STEPPER", "kernel") != "reference"
         self._want_kernel = bool(use_kernel)
         self._warned = False
+        self._control = None                            # whole-angle loops (set_control)
+        self._crhs = None
+        self._csub = None
+        self._loop: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+        self._control_rho = 0.0
         self._select_path()
 
     # -- counters (one array, shared with the kernel) ----------------------------------------
@@ -197,8 +204,13 @@ class SlowFlowStepper:
                 warnings.warn(f"SlowFlowStepper: the pure-Python reference integrates this "
                               f"flow ({reason})", RuntimeWarning, stacklevel=3)
                 self._warned = True
+        if reason is None and self._control is not None:
+            # expected, so no warning: the loops' numba sub-step (dynamics/control.py) drives
+            # the reference loop; ``path`` says so
+            reason = "whole-angle control loops"
         self._use_kernel = reason is None
         self._why_reference = reason or ""
+
 
     @staticmethod
     def _checked_state(state: np.ndarray) -> tuple[float, float, float, float]:
@@ -227,7 +239,42 @@ class SlowFlowStepper:
         self._rho_key = None
         self._cache[0] = 0.0
         self._flow = flow
+        if self._control is not None:
+            self._crhs = controlled_rhs(self._rhs, self._control, flow.kernel_coefficients())
+            self._csub = controlled_substep(self._rhs, self._control,
+                                            flow.kernel_coefficients())
         self._select_path()
+
+    def set_control(self, law: ControlLaw | None, loop_state: np.ndarray | None = None) -> None:
+        """Whole-angle loops (:mod:`mrig_sim.dynamics.control`) or None (open loop).
+
+        ``loop_state`` (r_f, q_f, u_A, u_Q): kept when None and a law was already running,
+        else the law's power-on state at the current slow state."""
+        if law is None:
+            self._control, self._crhs, self._csub, self._control_rho = None, None, None, 0.0
+            self._select_path()
+            return
+        if loop_state is None:
+            loop_state = (self._loop if self._control is not None
+                          else law.initial_loop_state(np.array(self._x)))
+        loop = tuple(float(v) for v in np.asarray(loop_state, dtype=float).reshape(4))
+        if not all(math.isfinite(v) for v in loop):
+            raise NonFiniteInputError(f"loop state must be finite, got {loop}")
+        self._control, self._loop = law, loop
+        self._crhs = controlled_rhs(self._rhs, law, self._flow.kernel_coefficients())
+        self._csub = controlled_substep(self._rhs, law, self._flow.kernel_coefficients())
+        self._control_rho = law.spectral_radius(self._flow)
+        self._select_path()
+
+    @property
+    def control(self) -> ControlLaw | None:
+        """The running control law (None: open loop)."""
+        return self._control
+
+    @property
+    def loop_state(self) -> np.ndarray:
+        """(r_f, q_f, u_A, u_Q) of the loops (zeros in open loop)."""
+        return np.array(self._loop)
 
     def set_diffusion(self, diffusion: np.ndarray | None,
                       rng: np.random.Generator | None = None) -> None:
@@ -278,6 +325,9 @@ class SlowFlowStepper:
         self.status = "ok"
         self._rho_key = None
         self._cache[0] = 0.0
+
+        if self._control is not None:
+            self._loop = tuple(float(v) for v in self._control.initial_loop_state(state))
         if time is not None:
             self.time = float(time)
 
@@ -295,7 +345,7 @@ class SlowFlowStepper:
             # the kernel's own function (numba: the same bits on both paths)
             self._rho = float(stiffness(*self._x, rate, self._flow.packed()))
             self._rho_key = (amp2, abs(rate))
-        rho = self._rho
+        rho = max(self._rho, self._control_rho)
         return min(self.max_step, STABILITY_FRACTION / rho) if rho > 0 else self.max_step
 
     def step(self, dt: float, rate: float, rate_end: float | None = None,
@@ -327,6 +377,8 @@ class SlowFlowStepper:
             count, h = int(max_substeps), h_max
             skipped = dt - count * h
         slope = (r_end - rate) / dt
+        if self._crhs is not None:
+            return self._step_controlled(dt, rate, slope, count, h, skipped)
         f = self._rhs
         noise = self._noise_increments(count, h)
         mult = self._mult
@@ -415,6 +467,56 @@ class SlowFlowStepper:
         self._x = (float(xa[0]), float(xa[1]), float(xa[2]), float(xa[3]))
         return ("ok", "contact", "overrun")[code]
 
+    def _step_controlled(self, dt: float, rate: float, slope: float, count: int, h: float,
+                         skipped: float) -> str:
+        """:meth:`step` with the whole-angle loops: RK4 on the 8 components (slow state and
+        loop states) of :func:`~mrig_sim.dynamics.control.controlled_rhs`; the additive and
+        multiplicative noise act on the slow state as in the open loop.  A non-finite
+        sub-step (outside RK4's stability region) freezes the last finite state as
+        ``contact``."""
+        sub = self._csub
+        noise = self._noise_increments(count, h)
+        mult = self._mult
+        if mult is not None:
+            g = mult[0]
+            dws = (mult[1] * math.sqrt(h) * mult[2].standard_normal(count)).tolist()
+        x0, x1, x2, x3 = self._x
+        c0, c1, c2, c3 = self._loop
+        for i in range(count):
+            y0, y1, y2, y3, *z = sub(x0, x1, x2, x3, c0, c1, c2, c3, rate + slope * (i * h),
+                                     slope, h)
+            if noise is not None:
+                w = noise[i]
+                y0, y1, y2, y3 = y0 + w[0], y1 + w[1], y2 + w[2], y3 + w[3]
+            if mult is not None:
+                dw = dws[i]
+                y = (y0, y1, y2, y3)
+                a = g(*y, 0.0)
+                b = g(*(y[j] + a[j] * dw for j in range(4)), 0.0)
+                y0, y1, y2, y3 = (y[j] + 0.5 * dw * (a[j] + b[j]) for j in range(4))
+            # one test for all 8 (a sum of finite floats that is not finite: inf/nan inside)
+            finite = math.isfinite(y0 + y1 + y2 + y3 + z[0] + z[1] + z[2] + z[3])
+            if not finite or not (math.hypot(y0 + y3, y2 - y1)
+                                  + math.hypot(y0 - y3, y2 + y1) < 2.0):
+                if finite:
+                    x0, x1, x2, x3 = y0, y1, y2, y3
+                    c0, c1, c2, c3 = z
+                self._x, self._loop = (x0, x1, x2, x3), (c0, c1, c2, c3)
+                self.time += (i + 1) * h
+                self.status = "contact"
+                self.substeps += i + 1
+                return self.status
+            x0, x1, x2, x3 = y0, y1, y2, y3
+            c0, c1, c2, c3 = z
+        self._x, self._loop = (x0, x1, x2, x3), (c0, c1, c2, c3)
+        self.time += dt
+        self.substeps += count
+        if skipped > 0.0:
+            self.overruns += 1
+            self.skipped_time += skipped
+            return "overrun"
+        return self.status
+
     def _refined_substep(self, x: tuple[float, float, float, float], h: float, r0: float,
                          slope: float) -> tuple[tuple[float, float, float, float], bool]:
         """Redo one sub-step of length ``h`` from ``x`` in 2, 4, 8, ... RK4 pieces after it
@@ -458,7 +560,10 @@ class SlowFlowStepper:
         the compiled field).  NaN when A or B is zero (no pattern).
         """
         a, m, b, n = self._x
-        da, dm, db, dn = self._rhs(a, m, b, n, rate)
+        if self._crhs is not None:
+            da, dm, db, dn = self._crhs(a, m, b, n, *self._loop, rate)[:4]
+        else:
+            da, dm, db, dn = self._rhs(a, m, b, n, rate)
         big_a, big_b = complex(a + n, b - m), complex(a - n, b + m)
         if big_a == 0 or big_b == 0:
             return math.nan
