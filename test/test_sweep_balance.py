@@ -148,29 +148,12 @@ def _cli_error(tmp_path, capsys, tree) -> str:
     return err[0]
 
 
-def test_whole_angle_needs_the_control_mode_parameter(tmp_path, capsys):
-    tree = _tree(control_mode="whole_angle")
-    if CONTROL_PARAMETER in param_schema.SPECS_BY_NAME:     # after the control branch lands
-        assert parse_spec(tree).protocol.parameter_overrides() == {
-            CONTROL_PARAMETER: "whole_angle"}
-        return
-    line = _cli_error(tmp_path, capsys, tree)
-    assert line.startswith("mrig-sim: error: protocol.control_mode: whole_angle needs the "
-                           "control.mode parameter"), line
-    assert parse_spec(_tree(control_mode="open_loop")).protocol.parameter_overrides() == {}
-
-
-def test_control_mode_maps_onto_the_schema_parameter_once_it_exists(monkeypatch, tmp_path,
-                                                                    capsys):
-    """The lookup is at parse and run time: a control.mode parameter added to the schema
-    (here a stand-in with the two modes, since the control branch is not merged) is set on
-    every run from protocol.control_mode, and a SPEC may not set it directly."""
-    if CONTROL_PARAMETER not in param_schema.SPECS_BY_NAME:
-        stand_in = param_schema.ParameterSpec(
-            CONTROL_PARAMETER, "str", "open_loop", "", "control loops", group="tuning",
-            choices=("open_loop", "whole_angle"))
-        monkeypatch.setitem(param_schema.SPECS_BY_NAME, CONTROL_PARAMETER, stand_in)
-        monkeypatch.setattr(param_schema, "SPECS", param_schema.SPECS + (stand_in,))
+def test_control_mode_maps_onto_the_schema_parameter(tmp_path, capsys):
+    """protocol.control_mode sets the schema's control.mode on every run (looked up at parse
+    and run time), and a SPEC may not set control.mode directly."""
+    assert CONTROL_PARAMETER in param_schema.SPECS_BY_NAME
+    assert parse_spec(_tree(control_mode="open_loop")).protocol.parameter_overrides() == {
+        CONTROL_PARAMETER: "open_loop"}
     spec = parse_spec(_tree(balance=False, control_mode="whole_angle"))
     assert spec.protocol.parameter_overrides() == {CONTROL_PARAMETER: "whole_angle"}
     assert run_one(spec, 0)["status"] == "ok"

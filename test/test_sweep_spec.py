@@ -16,7 +16,7 @@ from mrig_sim.sweep.errors import SweepSpecError
 from mrig_sim.sweep.metrics import DEG_RT_H_PER_RAD_RT_S, Measurement, measure, static_arw
 from mrig_sim.sweep.runner import run_chunk, run_one
 from mrig_sim.sweep.sampling import run_seed_sequence, sample_run
-from mrig_sim.sweep.spec import Protocol, parse_spec
+from mrig_sim.sweep.spec import CONTROL_PARAMETER, Protocol, parse_spec
 
 SMALL = {
     "runs": 5, "seed": 3,
@@ -123,6 +123,11 @@ def test_every_schema_parameter_can_be_varied():
     schema later) is accepted with a distribution of its type; 'seed' is reserved."""
     for spec in param_schema.SPECS:
         if spec.name == "seed" or spec.kind not in ("float", "int", "str", "bool"):
+            continue
+        if spec.name == CONTROL_PARAMETER:      # reserved for protocol.control_mode
+            with pytest.raises(SweepSpecError, match="protocol.control_mode"):
+                parse_spec({"runs": 1, "vary": {spec.name: {"dist": "choice",
+                                                            "values": [spec.default]}}})
             continue
         dist = ({"dist": "uniform", "low": 0.1, "high": 0.2} if spec.kind == "float"
                 else {"dist": "choice", "values": [spec.default]})
