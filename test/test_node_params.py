@@ -133,48 +133,71 @@ def test_set_reject_describe_atomic(tmp_path):
         assert run.proc.alive()
 
 
+def _stamp_ns(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
 def test_geometry_change_does_not_stall_publication(tmp_path):
-    # 50 Hz: a stall during a re-solve (60-130 ms on an idle machine, longer on a busy one: the
-    # worker runs at nice 19) would show as a gap of at least the rebuild time, while the
-    # scheduler noise of a shared, fully loaded 2-core machine (gaps up to ~30 ms seen at any
-    # rate, with or without rebuilds) stays below 3 periods = 60 ms
-    rate = 50.0
+    """A structure change re-solves the eigenproblem (40-170 ms of CPU here) in the nice-19
+    worker process; the publishing thread must keep ticking meanwhile.
+
+    What is measured, per rebuild, from the published stream itself: the node names (in
+    /diagnostics) the header stamps of the tick that submitted the rebuild and of the tick that
+    applied it; both are messages in the stream. Had the re-solve run on the publishing thread
+    (the regression this guards), the submitting tick would block for the whole re-solve and
+    the next tick would apply it: NO message stamped between the two, on any machine and at any
+    load. Off the thread, the ticks go on: every rebuild window longer than 2 periods holds at
+    least one message strictly inside it. This does not compare gap lengths with absolute
+    bounds: on the shared, loaded 2-core machine scheduler gaps of 90-600 ms were seen with or
+    without rebuilds (CI: an 89 ms gap at the first rebuild, the probe's receive gaps regular),
+    while the nice-19 worker's own time grows with the load too (60 ms to > 1 s).
+    """
+    rate = 100.0       # 10 ms: a re-solve (>= 40 ms) spans >= 4 periods
+    period = 1.0 / rate
     with RunningNode(tmp_path, {"publish_rate": rate}, topics=("imu", "diagnostics")) as run:
         probe = run.probe
         _, _, kv0 = probe.wait_diagnostics(lambda lv, m, kv: "natural frequency [Hz]" in kv)
         f0 = _diag_float(kv0, "natural frequency [Hz]")
         start = len(probe.messages["imu"])
         t0 = time.monotonic()
-        rebuilds = 0
-        for i, outer in enumerate((430e-6, 440e-6, 420e-6, 425e-6)):
-            res = probe.set({"geometry.outer_radius": outer})
+        windows = []       # (submit stamp, apply stamp, rebuild time [s]) per rebuild
+        changes = [{"geometry.outer_radius": r} for r in (430e-6, 440e-6, 420e-6, 425e-6)]
+        changes.append({"material.youngs_modulus": 160e9})   # a material change re-solves too
+        for i, change in enumerate(changes, start=1):
+            res = probe.set(change)
             assert res[0].successful, res[0].reason
-            rebuilds += 1
+            # the worker runs at nice 19: on a loaded machine a rebuild can take seconds
             _, _, kv = probe.wait_diagnostics(
-                lambda lv, m, kv: kv.get("model rebuilds") == str(rebuilds), 10.0)
-            assert kv["model rebuilds"] == str(rebuilds)
-        # structure change of the material too (also a re-solve)
-        res = probe.set({"material.youngs_modulus": 160e9})
-        assert res[0].successful
-        _, _, kv = probe.wait_diagnostics(
-            lambda lv, m, kv: kv.get("model rebuilds") == str(rebuilds + 1), 10.0)
+                lambda lv, m, kv, i=i: kv.get("model rebuilds") == str(i), 30.0)
+            assert kv["model rebuilds"] == str(i)
+            windows.append((int(kv["last rebuild submitted at [ns]"]),
+                            int(kv["last rebuild applied at [ns]"]),
+                            _diag_float(kv, "last rebuild time [s]")))
         elapsed = time.monotonic() - t0
         assert _diag_float(kv, "natural frequency [Hz]") < f0     # softer disk, lower f
         assert float(kv["outer radius [m]"]) == pytest.approx(425e-6)
-        rebuild_s = _diag_float(kv, "last rebuild time [s]")
         time.sleep(0.1)
         imus = [m for _, m in probe.messages["imu"][start:]]
-        recv = np.array([t for t, _ in probe.messages["imu"][start:]])
-    stamps = np.array([stamp_seconds(m) for m in imus])
-    gaps = np.diff(stamps)
-    period = 1.0 / rate
-    print(f"{len(imus)} imu in {elapsed:.2f} s during 5 rebuilds (last {rebuild_s * 1e3:.0f} ms);"
-          f" stamp gap max {gaps.max() * 1e3:.2f} ms, receive gap max "
-          f"{np.diff(recv).max() * 1e3:.2f} ms")
-    # a stall of the timer during a rebuild would show as a gap of about the rebuild time
-    assert rebuild_s > gaps.max() - period
-    assert gaps.max() <= 3 * period, gaps.max()
-    assert len(imus) >= 0.9 * elapsed * rate
+    stamps = np.array([_stamp_ns(m) for m in imus])
+    assert np.all(np.diff(stamps) > 0)
+    longest = 0
+    for k, (submit, applied, rebuild_s) in enumerate(windows):
+        # both ticks published (reliable subscription, deep queue: nothing is lost)
+        assert submit in stamps and applied in stamps, (k, submit, applied)
+        window = (applied - submit) * 1e-9
+        inside = int(np.sum((stamps > submit) & (stamps < applied)))
+        print(f"rebuild {k + 1}: {rebuild_s * 1e3:6.1f} ms in the worker, window "
+              f"{window * 1e3:6.1f} ms, {inside} ticks published inside "
+              f"(~{window / period - 1:.0f} due)")
+        if window > 2 * period:
+            longest = max(longest, applied - submit)
+            assert inside >= 1, (f"rebuild {k + 1}: no message in its {window * 1e3:.0f} ms "
+                                 f"window: the publishing thread waited for the re-solve")
+    # not vacuous: the re-solve (>= 40 ms of CPU) outlasts 2 periods
+    assert longest > 0
+    gaps = np.diff(stamps) * 1e-9
+    print(f"{len(imus)} imu in {elapsed:.2f} s during {len(windows)} rebuilds; stamp gap max "
+          f"{gaps.max() * 1e3:.1f} ms")
     assert all(math.isfinite(m.angular_velocity.z) for m in imus)
 
 

@@ -129,6 +129,10 @@ class GyroNode(RateSubscription, ParameterRules, Node):
         self._applied = params         # what the core runs with
         self._rebuild = None           # (params, future, t_start) of a structure change
         self._rebuilder = Rebuilder()
+        self._rebuilder.warm_up(self._core.model, params)   # one-off worker costs at start-up
+        self._tick_ns = 0              # header stamp of the tick being run
+        self._rebuild_submit_ns = 0    # stamp of the tick that submitted the running rebuild
+        self._last_rebuild_ticks = (0, 0)   # (submit, commit) tick stamps of the last rebuild
         self._last_rebuild_s = 0.0
         self._rebuilds = 0
         self._rebuild_error = ""
@@ -214,6 +218,7 @@ class GyroNode(RateSubscription, ParameterRules, Node):
         tick = self._steps.tick(now_ns)
         if tick is None:
             return                      # clock did not move (paused sim time)
+        self._tick_ns = now_ns
         self._apply_pending()
         if self._sub is None and self._want_input is not None:
             self._ensure_input()
@@ -348,6 +353,7 @@ class GyroNode(RateSubscription, ParameterRules, Node):
                 self._rebuild_failed(params, exc)
                 return
             self._last_rebuild_s = time.monotonic() - started
+            self._last_rebuild_ticks = (self._rebuild_submit_ns, self._tick_ns)
             self._rebuilds += 1
             self._rebuild_error = ""
             self._commit(params, model)
@@ -356,6 +362,7 @@ class GyroNode(RateSubscription, ParameterRules, Node):
             return
         if core.needs_rebuild(self._applied, target):
             self._rebuild = (target, self._rebuilder.submit(core.model, target), time.monotonic())
+            self._rebuild_submit_ns = self._tick_ns
             return
         names = self._applied.changed_names(target)
         only_node = all(SPECS_BY_NAME[n].group == "node" for n in names)
@@ -477,6 +484,9 @@ class GyroNode(RateSubscription, ParameterRules, Node):
             ("predicted sub-steps per second", float(self._predicted_substeps())),
             ("model rebuilds", self._rebuilds),
             ("last rebuild time [s]", float(self._last_rebuild_s)),
+            # header stamps of the ticks that submitted and applied it (published messages)
+            ("last rebuild submitted at [ns]", int(self._last_rebuild_ticks[0])),
+            ("last rebuild applied at [ns]", int(self._last_rebuild_ticks[1])),
             ("rebuild in progress", self._rebuild is not None),
             ("pending parameter change", self._pending_note if self._rebuild is not None
              or self._target is not self._applied else "none"),

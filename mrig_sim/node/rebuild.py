@@ -165,6 +165,16 @@ class Rebuilder:
                 self.fall_back()
         return self._pool.submit(prepare_model, model, params)
 
+    def warm_up(self, model, params) -> Future:
+        """Submit one throw-away rebuild (the running ``model`` for its own ``params``).
+
+        The first request pays one-off costs in the worker that later ones do not: unpickling
+        the model imports ``scipy.interpolate`` (~120 ms) and the first re-solve is ~1.6x
+        slower than the next (measured 167 vs 107 ms on the loaded 2-core machine). Done at
+        start-up (nice 19, off the publishing thread), a structure change later costs the
+        same every time. The reply is discarded; a real request queued behind it waits."""
+        return self.submit(model, params)
+
     def fall_back(self) -> None:
         """Use a thread from now on (the worker process died or cannot start)."""
         if self.kind == "thread":
