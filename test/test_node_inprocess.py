@@ -31,6 +31,9 @@ class FailingRebuilder:
         future.set_exception(RuntimeError("eigenproblem did not converge (test)"))
         return future
 
+    def warm_up(self, model, params):
+        return self.submit(model, params)
+
     def fall_back(self):
         pass
 
