@@ -32,6 +32,7 @@ Service ``~/reset`` (std_srvs/Trigger): re-initialise the standing wave and zero
 
 from __future__ import annotations
 
+import threading
 import time
 import traceback
 from pathlib import Path
@@ -74,6 +75,7 @@ from .parameters import coerce_overrides, declarations, schema_updates
 from .qos import check_node_overrides, imu_qos, overriding_options
 from .rebuild import Rebuilder, RebuildWorkerError
 from .recorder import NodeRecorder
+from .ticker import DeadlineTicker
 
 _THROTTLE = 2.0  # s between repeated warnings of one kind
 
@@ -91,6 +93,15 @@ MIN_JUMP_PERIODS = 3.0
 WALL_CLOCK_MAX_JUMP = 10.0
 
 
+#: on the wall clock a tick late by up to max(this, 3 periods) catches up on every missed
+#: deadline (back to back, each its own stamp); later than that the missed ones are skipped
+CATCH_UP_S = 0.1
+
+
+def _period_ns(params) -> int:
+    return int(round(1e9 / float(params["publish_rate"])))
+
+
 def _max_jump(params, sim_time: bool = True) -> float:
     limit = max(float(params["time.max_jump"]), MIN_JUMP_PERIODS * _period(params))
     return limit if sim_time else max(limit, WALL_CLOCK_MAX_JUMP)
@@ -101,6 +112,13 @@ class GyroNode(RateSubscription, ParameterRules, Node):
     from the constructor when the start parameters are invalid."""
 
     def __init__(self, **kwargs) -> None:
+        # the step runs on its own thread (wall clock, :mod:`.ticker`): every executor callback
+        # of this node (services -- the parameter services too --, subscriptions, timers;
+        # create_* below) and the parameter callbacks hold this lock, so they never run
+        # during a step (re-entrant: a step may set parameters, _rebuild_failed)
+        self._lock = threading.RLock()
+        self._ticker: DeadlineTicker | None = None
+        self._step_timer = None
         super().__init__(NODE_NAME, **kwargs)
         overrides = getattr(self, "_parameter_overrides", None)
         if isinstance(overrides, dict):
@@ -177,9 +195,9 @@ class GyroNode(RateSubscription, ParameterRules, Node):
             self._recorder = self._open_recording(params)   # RecordingError/OSError: fatal
 
         self._pre_reject: str | None = None
-        self.add_pre_set_parameters_callback(self._pre_set_parameters)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        self._step_timer = self.create_timer(_period(params), self._guarded(self._on_step))
+        self.add_pre_set_parameters_callback(self._locked(self._pre_set_parameters))
+        self.add_on_set_parameters_callback(self._locked(self._on_set_parameters))
+        self._select_driver()          # the deadline thread, or the rclpy timer (use_sim_time)
         self._diag_timer = self.create_timer(1.0, self._guarded(self._on_diagnostics),
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
@@ -192,15 +210,71 @@ class GyroNode(RateSubscription, ParameterRules, Node):
     def _guarded(self, callback):
         """Run ``callback``; an unexpected exception is logged and reported in /diagnostics
         (ERROR) instead of ending the node."""
-        def run():
+        def run(*args):
             try:
-                callback()
+                callback(*args)
             except Exception as exc:  # noqa: BLE001
                 where = traceback.extract_tb(exc.__traceback__)[-1]
                 self._callback_error = (f"{callback.__name__} failed: {type(exc).__name__}: "
                                         f"{exc} (at {Path(where.filename).name}:{where.lineno})")
                 self.get_logger().error(self._callback_error, throttle_duration_sec=_THROTTLE)
         return run
+
+    # -- the lock around every callback (see __init__) ---------------------------------------
+    def _locked(self, callback):
+        lock = self._lock
+
+        def run(*args, **kwargs):
+            with lock:
+                return callback(*args, **kwargs)
+        run.__name__ = getattr(callback, "__name__", "callback")
+        return run
+
+    def create_service(self, srv_type, srv_name, callback, *args, **kwargs):
+        return super().create_service(srv_type, srv_name, self._locked(callback), *args,
+                                      **kwargs)
+
+    def create_subscription(self, msg_type, topic, callback, *args, **kwargs):
+        return super().create_subscription(msg_type, topic, self._locked(callback), *args,
+                                           **kwargs)
+
+    def create_timer(self, timer_period_sec, callback, *args, **kwargs):
+        return super().create_timer(timer_period_sec, self._locked(callback), *args, **kwargs)
+
+    # -- tick driver -------------------------------------------------------------------------
+    def _select_driver(self) -> None:
+        """The rclpy timer under use_sim_time (it follows /clock), else the deadline thread
+        (:mod:`.ticker`). Called at start and by the 1 Hz diagnostics (use_sim_time may be
+        set at run time); runs under the lock, so a stopped thread is not joined here (its
+        last step, if it was waiting for the lock, is ignored: :meth:`_on_thread_tick`)."""
+        if self._closed:
+            return
+        params = self._applied
+        if self._sim_time():
+            if self._ticker is not None:
+                self._ticker.stop(join=False)
+                self._ticker = None
+            if self._step_timer is None:
+                self._step_timer = self.create_timer(_period(params),
+                                                     self._guarded(self._on_step))
+            return
+        if self._step_timer is not None:
+            self.destroy_timer(self._step_timer)
+            self._step_timer = None
+        if self._ticker is None:
+            self._guarded_step = self._guarded(self._on_step)
+            clock = self.get_clock()
+            ticker = DeadlineTicker(
+                _period_ns(params), lambda stamp_ns: self._thread_step(ticker, stamp_ns),
+                lambda: clock.now().nanoseconds,
+                max_catch_up_ns=int(max(CATCH_UP_S, 3.0 * _period(params)) * 1e9))
+            self._ticker = ticker
+            ticker.start()
+
+    def _thread_step(self, ticker: DeadlineTicker, stamp_ns: int) -> None:
+        with self._lock:
+            if ticker is self._ticker:      # a stopped ticker's last step is ignored
+                self._guarded_step(stamp_ns)
 
     # -- accessors (tests, tools) ------------------------------------------------------------
     @property
@@ -213,8 +287,10 @@ class GyroNode(RateSubscription, ParameterRules, Node):
 
     # -- input -------------------------------------------------------------------------------
     # -- the step ----------------------------------------------------------------------------
-    def _on_step(self) -> None:
-        now_ns = self.get_clock().now().nanoseconds
+    def _on_step(self, now_ns: int | None = None) -> None:
+        """One step stamped ``now_ns`` (the deadline thread's grid), or now (rclpy timer)."""
+        if now_ns is None:
+            now_ns = self.get_clock().now().nanoseconds
         tick = self._steps.tick(now_ns)
         if tick is None:
             return                      # clock did not move (paused sim time)
@@ -386,7 +462,11 @@ class GyroNode(RateSubscription, ParameterRules, Node):
         self._changes_applied += 1
         changed = old.changed_names(new)
         if "publish_rate" in changed:
-            self._step_timer.timer_period_ns = int(round(_period(new) * 1e9))
+            if self._step_timer is not None:
+                self._step_timer.timer_period_ns = _period_ns(new)
+            if self._ticker is not None:
+                self._ticker.set_period(_period_ns(new))
+                self._ticker.max_catch_up_ns = int(max(CATCH_UP_S, 3.0 * _period(new)) * 1e9)
         if changed & {"resonator_topics_rate", "publish_rate"}:
             self._resonator_due.set_rates(float(new["resonator_topics_rate"]),
                                           float(new["publish_rate"]))
@@ -475,6 +555,7 @@ class GyroNode(RateSubscription, ParameterRules, Node):
             ("last input age [s]", float(t - last_in) if last_in is not None else "never"),
             ("imu published", self._published),
             ("publish rate [Hz]", float(params["publish_rate"])),
+            *self._tick_values(),
             ("clamped time jumps", self._steps.clamped_count),
             ("effective max jump [s]", float(self._steps.max_jump)),
             ("clamped time [s]", float(self._steps.clamped_total)),
@@ -496,6 +577,16 @@ class GyroNode(RateSubscription, ParameterRules, Node):
         ]
         return level, message, values
 
+    def _tick_values(self) -> list[tuple[str, object]]:
+        ticker = self._ticker
+        if ticker is None:
+            return [("tick driver", "rclpy timer (use_sim_time)")]
+        return [("tick driver", "thread, wall-clock deadlines"),
+                ("ticks caught up (late > 1 period)", ticker.late),
+                ("ticks skipped (late > catch-up limit)", ticker.skipped),
+                ("max tick lateness [ms]", ticker.max_late_ns * 1e-6),
+                ("tick grid re-anchored (clock steps)", ticker.reanchored)]
+
     def _predicted_substeps(self) -> float:
         return model_cost(self._core.model, self._core.params).substeps_per_second
 
@@ -504,6 +595,7 @@ class GyroNode(RateSubscription, ParameterRules, Node):
 
     def _on_diagnostics(self) -> None:
         self._steps.max_jump = _max_jump(self._applied, self._sim_time())   # use_sim_time toggles
+        self._select_driver()
         level, message, values = self.diagnostic_status()
         now_ns = self.get_clock().now().nanoseconds
         msg = diagnostics_message(now_ns, level, message, values)
@@ -535,10 +627,14 @@ class GyroNode(RateSubscription, ParameterRules, Node):
         """Stop the worker, close the bag (every published message is in it). Idempotent."""
         if self._closed:
             return
-        self._closed = True
-        self._rebuilder.shutdown()
-        rec = self._recorder
-        self._close_recording()
+        self._closed = True             # _select_driver starts nothing from now on
+        ticker, self._ticker = self._ticker, None
+        if ticker is not None:      # no step after this: the bag gets every published message
+            ticker.stop(join=True)
+        with self._lock:
+            self._rebuilder.shutdown()
+            rec = self._recorder
+            self._close_recording()
         self.get_logger().info(
             f"mrig_gyro: published {self._published} imu messages"
             + (f"; bag {rec.path} holds {rec.counts.get('imu', 0)}" if rec is not None else ""))
