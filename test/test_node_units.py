@@ -215,3 +215,35 @@ def test_reused_messages_are_byte_identical_to_fresh_ones():
         for key in fresh:
             assert serialize_message(fresh[key]) == serialize_message(reused[key]), key
             assert fresh[key] == reused[key]
+
+
+@pytest.mark.parametrize("frame_id", ["imu_link", "a", "frame_of_seven"])
+def test_raw_imu_bytes_are_the_imu_message(frame_id):
+    """The node publishes the Imu as bytes built from imu_row (mrig_sim/node/raw_imu.py): they
+    deserialise (rclpy) to the message fill_imu builds, and serialising that message gives the
+    same bytes but for the alignment padding before the float tail, which rclpy's serialiser
+    leaves unset and ours zeroes (frame_id lengths 8, 1, 14: several paddings)."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    from sensor_msgs.msg import Imu
+
+    from mrig_sim.node.messages import imu_message, imu_row
+    from mrig_sim.node.raw_imu import ImuPayload
+
+    payload = ImuPayload()
+    core = GyroCore(ParameterSet({"noise.angle_random_walk": 1e-4, "frame_id": frame_id}))
+    params = core.params
+    for k in range(4):
+        core.advance(0.01, 0.3 * k)
+        sample = core.sample()
+        t_ns = 1_765_000_000_123_456_789 + k * 1_000_000
+        raw = payload.build(t_ns, frame_id, imu_row(
+            sample, float(params["imu.unmeasured_axis_variance"]),
+            float(params["imu.angular_velocity_variance"])))
+        msg = imu_message(sample, params, t_ns)
+        assert deserialize_message(raw, Imu) == msg
+        ref = serialize_message(msg)
+        pad_from = 4 + 8 + 4 + len(frame_id) + 1     # encapsulation, stamp, string length+NUL
+        tail = len(raw) - 8 * 37
+        assert len(ref) == len(raw) and 0 <= tail - pad_from < 8
+        assert ref[:pad_from] == raw[:pad_from] and ref[tail:] == raw[tail:]
+        assert raw[pad_from:tail] == bytes(tail - pad_from)

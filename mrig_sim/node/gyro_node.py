@@ -1,6 +1,7 @@
 """``GyroNode``: the ROS 2 shell around :class:`mrig_sim.sensor.core.GyroCore` (no physics here).
 
-One timer on the node clock (``publish_rate`` Hz) does, per tick: apply accepted parameter
+The step (``publish_rate`` Hz; on the wall clock a thread with absolute deadlines and grid
+stamps, under ``use_sim_time`` an rclpy timer: :mod:`.tick_driver`) does: apply accepted parameter
 changes (a structure change is prepared in a worker process, :mod:`.rebuild`, and swapped in
 at the first tick after it is ready; other changes are applied inline, ~1-4 ms), turn
 the clock advance into an integration interval (:class:`~mrig_sim.node.inputs.StepClock`:
@@ -62,6 +63,7 @@ from .parameter_rules import ParameterRules
 from .rate_subscription import RateSubscription
 from .inputs import InputLossMonitor, StepClock, TopicRateInput
 from .messages import (
+    RESONATOR_KEYS,
     TOPICS,
     RateDecimator,
     SampleMessages,
@@ -73,8 +75,10 @@ from .messages import (
 )
 from .parameters import coerce_overrides, declarations, schema_updates
 from .qos import check_node_overrides, imu_qos, overriding_options
+from .raw_imu import ImuPayload
 from .rebuild import Rebuilder, RebuildWorkerError
 from .recorder import NodeRecorder
+from .tick_driver import TickDriver
 from .ticker import DeadlineTicker
 
 _THROTTLE = 2.0  # s between repeated warnings of one kind
@@ -93,21 +97,12 @@ MIN_JUMP_PERIODS = 3.0
 WALL_CLOCK_MAX_JUMP = 10.0
 
 
-#: on the wall clock a tick late by up to max(this, 3 periods) catches up on every missed
-#: deadline (back to back, each its own stamp); later than that the missed ones are skipped
-CATCH_UP_S = 0.1
-
-
-def _period_ns(params) -> int:
-    return int(round(1e9 / float(params["publish_rate"])))
-
-
 def _max_jump(params, sim_time: bool = True) -> float:
     limit = max(float(params["time.max_jump"]), MIN_JUMP_PERIODS * _period(params))
     return limit if sim_time else max(limit, WALL_CLOCK_MAX_JUMP)
 
 
-class GyroNode(RateSubscription, ParameterRules, Node):
+class GyroNode(TickDriver, RateSubscription, ParameterRules, Node):
     """The ``mrig_gyro`` node (see the module docstring). Raises ParameterError / ProfileError
     from the constructor when the start parameters are invalid."""
 
@@ -170,6 +165,7 @@ class GyroNode(RateSubscription, ParameterRules, Node):
         clock = self.get_clock()
         self._steps = StepClock(_max_jump(params, self._sim_time()), clock.now().nanoseconds)
         self._messages = SampleMessages()
+        self._imu_payload = ImuPayload()
         self._resonator_due = RateDecimator(float(params["resonator_topics_rate"]),
                                             float(params["publish_rate"]))
         self._pubs = {key: self.create_publisher(spec.msg_class, spec.name, spec.rclpy_qos())
@@ -219,62 +215,6 @@ class GyroNode(RateSubscription, ParameterRules, Node):
                                         f"{exc} (at {Path(where.filename).name}:{where.lineno})")
                 self.get_logger().error(self._callback_error, throttle_duration_sec=_THROTTLE)
         return run
-
-    # -- the lock around every callback (see __init__) ---------------------------------------
-    def _locked(self, callback):
-        lock = self._lock
-
-        def run(*args, **kwargs):
-            with lock:
-                return callback(*args, **kwargs)
-        run.__name__ = getattr(callback, "__name__", "callback")
-        return run
-
-    def create_service(self, srv_type, srv_name, callback, *args, **kwargs):
-        return super().create_service(srv_type, srv_name, self._locked(callback), *args,
-                                      **kwargs)
-
-    def create_subscription(self, msg_type, topic, callback, *args, **kwargs):
-        return super().create_subscription(msg_type, topic, self._locked(callback), *args,
-                                           **kwargs)
-
-    def create_timer(self, timer_period_sec, callback, *args, **kwargs):
-        return super().create_timer(timer_period_sec, self._locked(callback), *args, **kwargs)
-
-    # -- tick driver -------------------------------------------------------------------------
-    def _select_driver(self) -> None:
-        """The rclpy timer under use_sim_time (it follows /clock), else the deadline thread
-        (:mod:`.ticker`). Called at start and by the 1 Hz diagnostics (use_sim_time may be
-        set at run time); runs under the lock, so a stopped thread is not joined here (its
-        last step, if it was waiting for the lock, is ignored: :meth:`_on_thread_tick`)."""
-        if self._closed:
-            return
-        params = self._applied
-        if self._sim_time():
-            if self._ticker is not None:
-                self._ticker.stop(join=False)
-                self._ticker = None
-            if self._step_timer is None:
-                self._step_timer = self.create_timer(_period(params),
-                                                     self._guarded(self._on_step))
-            return
-        if self._step_timer is not None:
-            self.destroy_timer(self._step_timer)
-            self._step_timer = None
-        if self._ticker is None:
-            self._guarded_step = self._guarded(self._on_step)
-            clock = self.get_clock()
-            ticker = DeadlineTicker(
-                _period_ns(params), lambda stamp_ns: self._thread_step(ticker, stamp_ns),
-                lambda: clock.now().nanoseconds,
-                max_catch_up_ns=int(max(CATCH_UP_S, 3.0 * _period(params)) * 1e9))
-            self._ticker = ticker
-            ticker.start()
-
-    def _thread_step(self, ticker: DeadlineTicker, stamp_ns: int) -> None:
-        with self._lock:
-            if ticker is self._ticker:      # a stopped ticker's last step is ignored
-                self._guarded_step(stamp_ns)
 
     # -- accessors (tests, tools) ------------------------------------------------------------
     @property
@@ -332,17 +272,22 @@ class GyroNode(RateSubscription, ParameterRules, Node):
         self._last_sample = sample
         params = core.params
         due = self._resonator_due.due(now_ns)
-        msgs = self._messages.fill(sample, core.state, params, now_ns, resonator=due)
-        for key, msg in msgs.items():
-            pub = self._pubs[key]
-            # nobody listening: skip the DDS send (recording is unaffected)
-            if key == "imu" or pub.get_subscription_count() > 0:
-                pub.publish(msg)
+        frame_id = str(params["frame_id"])
+        # the Imu as CDR bytes from its float row (raw_imu: the recorder's layout, no message
+        # object); the same row goes to the bag
+        row = imu_row(sample, float(params["imu.unmeasured_axis_variance"]),
+                      float(params["imu.angular_velocity_variance"]))
+        self._pubs["imu"].publish(self._imu_payload.build(now_ns, frame_id, row))
+        if due:
+            msgs = self._messages.fill(sample, core.state, params, now_ns, resonator=True)
+            for key in RESONATOR_KEYS:
+                pub = self._pubs[key]
+                # nobody listening: skip the DDS send (recording is unaffected)
+                if pub.get_subscription_count() > 0:
+                    pub.publish(msgs[key])
         rec = self._recorder
         if rec is not None:       # float rows only; the bag writer thread builds the CDR
-            rec.record_step(now_ns, str(params["frame_id"]),
-                            imu_row(sample, float(params["imu.unmeasured_axis_variance"]),
-                                    float(params["imu.angular_velocity_variance"])),
+            rec.record_step(now_ns, frame_id, row,
                             state_rows(sample, core.state) if due else None)
         self._published += 1
 
@@ -462,11 +407,7 @@ class GyroNode(RateSubscription, ParameterRules, Node):
         self._changes_applied += 1
         changed = old.changed_names(new)
         if "publish_rate" in changed:
-            if self._step_timer is not None:
-                self._step_timer.timer_period_ns = _period_ns(new)
-            if self._ticker is not None:
-                self._ticker.set_period(_period_ns(new))
-                self._ticker.max_catch_up_ns = int(max(CATCH_UP_S, 3.0 * _period(new)) * 1e9)
+            self._set_tick_period(new)
         if changed & {"resonator_topics_rate", "publish_rate"}:
             self._resonator_due.set_rates(float(new["resonator_topics_rate"]),
                                           float(new["publish_rate"]))
@@ -576,16 +517,6 @@ class GyroNode(RateSubscription, ParameterRules, Node):
             ("recording dropped", self._recorder.dropped if self._recorder is not None else 0),
         ]
         return level, message, values
-
-    def _tick_values(self) -> list[tuple[str, object]]:
-        ticker = self._ticker
-        if ticker is None:
-            return [("tick driver", "rclpy timer (use_sim_time)")]
-        return [("tick driver", "thread, wall-clock deadlines"),
-                ("ticks caught up (late > 1 period)", ticker.late),
-                ("ticks skipped (late > catch-up limit)", ticker.skipped),
-                ("max tick lateness [ms]", ticker.max_late_ns * 1e-6),
-                ("tick grid re-anchored (clock steps)", ticker.reanchored)]
 
     def _predicted_substeps(self) -> float:
         return model_cost(self._core.model, self._core.params).substeps_per_second

@@ -1,0 +1,108 @@
+"""How the ``mrig_gyro`` node's step is driven (a mixin of GyroNode; no physics here).
+
+* On the wall clock: :class:`~mrig_sim.node.ticker.DeadlineTicker`, a thread with absolute
+  deadlines and grid stamps (its docstring: the catch-up policy). At 1 kHz the rclpy timer on
+  the EventsExecutor cost ~12 % of a core by itself, the thread ~1-2 %.
+* Under ``use_sim_time``: the rclpy timer, which follows ``/clock`` (switched within 1 s when
+  ``use_sim_time`` is set at run time: the 1 Hz diagnostics call :meth:`_select_driver`).
+
+With the step on its own thread, every callback the executor runs for this node -- services
+(the parameter services too), subscriptions, timers: the ``create_*`` methods below wrap them
+-- and the parameter callbacks hold the node's re-entrant lock (``self._lock``), so a callback
+never runs during a step and a step never during a callback.
+"""
+
+from __future__ import annotations
+
+from .ticker import DeadlineTicker
+
+#: on the wall clock a tick late by up to max(this, 3 periods) catches up on every missed
+#: deadline (back to back, each its own stamp); later than that the missed ones are skipped
+CATCH_UP_S = 0.1
+
+
+def period_ns(params) -> int:
+    """The publish period [ns] of ``params``."""
+    return int(round(1e9 / float(params["publish_rate"])))
+
+
+def catch_up_ns(params) -> int:
+    """The ticker's catch-up limit [ns] for ``params``: max(CATCH_UP_S, 3 periods)."""
+    return int(max(CATCH_UP_S * 1e9, 3.0 * period_ns(params)))
+
+
+class TickDriver:
+    """Methods of GyroNode that drive the step and lock the callbacks (module docstring)."""
+
+    def _locked(self, callback):
+        lock = self._lock
+
+        def run(*args, **kwargs):
+            with lock:
+                return callback(*args, **kwargs)
+        run.__name__ = getattr(callback, "__name__", "callback")
+        return run
+
+    def create_service(self, srv_type, srv_name, callback, *args, **kwargs):
+        return super().create_service(srv_type, srv_name, self._locked(callback), *args,
+                                      **kwargs)
+
+    def create_subscription(self, msg_type, topic, callback, *args, **kwargs):
+        return super().create_subscription(msg_type, topic, self._locked(callback), *args,
+                                           **kwargs)
+
+    def create_timer(self, timer_period_sec, callback, *args, **kwargs):
+        return super().create_timer(timer_period_sec, self._locked(callback), *args, **kwargs)
+
+    # -- tick driver -------------------------------------------------------------------------
+    def _select_driver(self) -> None:
+        """The rclpy timer under use_sim_time (it follows /clock), else the deadline thread
+        (:mod:`.ticker`). Called at start and by the 1 Hz diagnostics (use_sim_time may be
+        set at run time); runs under the lock, so a stopped thread is not joined here (its
+        last step, if it was waiting for the lock, is ignored: :meth:`_thread_step`)."""
+        if self._closed:
+            return
+        params = self._applied
+        if self._sim_time():
+            if self._ticker is not None:
+                self._ticker.stop(join=False)
+                self._ticker = None
+            if self._step_timer is None:
+                self._step_timer = self.create_timer(1e-9 * period_ns(params),
+                                                     self._guarded(self._on_step))
+            return
+        if self._step_timer is not None:
+            self.destroy_timer(self._step_timer)
+            self._step_timer = None
+        if self._ticker is None:
+            self._guarded_step = self._guarded(self._on_step)
+            clock = self.get_clock()
+            ticker = DeadlineTicker(
+                period_ns(params), lambda stamp_ns: self._thread_step(ticker, stamp_ns),
+                lambda: clock.now().nanoseconds,
+                max_catch_up_ns=catch_up_ns(params))
+            self._ticker = ticker
+            ticker.start()
+
+    def _thread_step(self, ticker: DeadlineTicker, stamp_ns: int) -> None:
+        with self._lock:
+            if ticker is self._ticker:      # a stopped ticker's last step is ignored
+                self._guarded_step(stamp_ns)
+
+    def _tick_values(self) -> list[tuple[str, object]]:
+        ticker = self._ticker
+        if ticker is None:
+            return [("tick driver", "rclpy timer (use_sim_time)")]
+        return [("tick driver", "thread, wall-clock deadlines"),
+                ("ticks caught up (late > 1 period)", ticker.late),
+                ("ticks skipped (late > catch-up limit)", ticker.skipped),
+                ("max tick lateness [ms]", ticker.max_late_ns * 1e-6),
+                ("tick grid re-anchored (clock steps)", ticker.reanchored)]
+
+    def _set_tick_period(self, params) -> None:
+        """Apply a new ``publish_rate`` to the running driver."""
+        if self._step_timer is not None:
+            self._step_timer.timer_period_ns = period_ns(params)
+        if self._ticker is not None:
+            self._ticker.set_period(period_ns(params))
+            self._ticker.max_catch_up_ns = catch_up_ns(params)
