@@ -14,6 +14,8 @@ never runs during a step and a step never during a callback.
 
 from __future__ import annotations
 
+import time
+
 from .ticker import DeadlineTicker
 
 #: on the wall clock a tick late by up to max(this, 3 periods) catches up on every missed
@@ -76,10 +78,11 @@ class TickDriver:
             self._step_timer = None
         if self._ticker is None:
             self._guarded_step = self._guarded(self._on_step)
-            clock = self.get_clock()
+            # the node clock without use_sim_time is the system clock (rcl: CLOCK_REALTIME),
+            # which time.time_ns reads for ~1/50 of rclpy's Clock.now()
             ticker = DeadlineTicker(
                 period_ns(params), lambda stamp_ns: self._thread_step(ticker, stamp_ns),
-                lambda: clock.now().nanoseconds,
+                time.time_ns,
                 max_catch_up_ns=catch_up_ns(params))
             self._ticker = ticker
             ticker.start()

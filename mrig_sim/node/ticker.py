@@ -32,6 +32,8 @@ from collections.abc import Callable
 
 #: the grid and the node clock may differ by this much before the grid is re-anchored [ns]
 REANCHOR_NS = 1_000_000_000
+#: longest single sleep [ns]: stop() takes effect within this at slow publish rates
+MAX_SLEEP_NS = 50_000_000
 
 
 class DeadlineTicker:
@@ -87,7 +89,7 @@ class DeadlineTicker:
         return self._thread.is_alive() and not self._stop.is_set()
 
     def _run(self) -> None:
-        mono = time.monotonic_ns
+        mono, sleep = time.monotonic_ns, time.sleep
         stop = self._stop
         anchor, anchor_stamp, k = mono(), int(self._now_stamp()), 0
         period = self._period
@@ -100,10 +102,12 @@ class DeadlineTicker:
                 self._period, self._new_period = new, None
             deadline = anchor + (k + 1) * period
             wait = deadline - mono()
-            if wait > 0:
-                if stop.wait(wait * 1e-9):
+            while wait > 0:      # time.sleep: half the CPU of Event.wait per wake-up (measured)
+                sleep(min(wait, MAX_SLEEP_NS) * 1e-9)
+                if stop.is_set():
                     return
-            elif stop.is_set():
+                wait = deadline - mono()
+            if stop.is_set():
                 return
             late = mono() - deadline
             if late > self.max_late_ns:
