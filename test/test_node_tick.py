@@ -57,7 +57,7 @@ def test_thread_tick_stamps_on_the_publish_grid(tmp_path):
 
     steps = np.diff(stamps)
     # every stamp is on the grid: exactly one period after the last one, or (after a stall
-    # beyond the catch-up limit, max(0.1 s, 3 periods)) a whole number of periods, the
+    # beyond the catch-up limit, max(0.5 s, 3 periods)) a whole number of periods, the
     # deadlines in between skipped and counted by the node
     assert np.all(steps > 0) and np.all(steps % period == 0), np.unique(steps)
     missing = int(np.sum(steps // period - 1))

@@ -19,8 +19,10 @@ import time
 from .ticker import DeadlineTicker
 
 #: on the wall clock a tick late by up to max(this, 3 periods) catches up on every missed
-#: deadline (back to back, each its own stamp); later than that the missed ones are skipped
-CATCH_UP_S = 0.1
+#: deadline (back to back, each its own stamp, like the FIFO of a real MEMS IMU that a driver
+#: reads in a burst); later than that the missed ones are skipped. 0.5 s: stalls of the node
+#: process up to 0.25 s were seen on the shared, loaded 2-core machine (bench/node_1khz.py)
+CATCH_UP_S = 0.5
 
 
 def period_ns(params) -> int:
