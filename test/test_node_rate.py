@@ -26,14 +26,15 @@ from sensor_msgs.msg import Imu  # noqa: E402
 from mrig_sim.node.harness import RunningNode, stamp_seconds  # noqa: E402
 from mrig_sim.sensor.core import PHYSICS_NOISE_OFF  # noqa: E402
 
-#: bound on the difference of the delivery latencies (publish -> node callback, on the node
-#: clock) of the first and the last message of a rate phase on loopback DDS. The node applies a
-#: message at its arrival time, so a rate phase as seen by the node differs in length from the
-#: publisher's by at most this, and the yaw by rate * this. Measured: typically < 1 ms, up to
-#: ~5 ms when this process (spinning ~1000 messages/s in Python) and the node share 2 cores;
-#: 20 ms leaves room for a loaded CI machine (10 mrad at 0.5 rad/s, still 5x below the drift
-#: of the stiffness-defect case).
-LATENCY_SPREAD = 0.020
+#: bound on the delivery latency (publish here -> applied by the node, on the node clock) of
+#: the message that starts or ends a rate phase. The node applies a message at its arrival, so
+#: the phase it integrates is the publisher's shifted by these latencies: typically < 1 ms on
+#: loopback DDS, but the shared, loaded 2-core machine stalls a process for up to ~0.25 s (the
+#: CI failures of the stiffness-defect case were latency spreads above the 20 ms this test
+#: used to assume). The yaw is therefore compared with the phase the node applied, located in
+#: resonator/rate (x = the true rate at every step) to within one step; this bound only checks
+#: that each switch was applied after it was sent and within a second.
+LATENCY_MAX = 1.0
 
 
 def trapezoid(y, x) -> float:
@@ -75,7 +76,12 @@ def test_constant_rate_gives_yaw_within_model_drift(tmp_path, defect):
         t_off = send(pub, 0.0, 0.3)
         t_neg = send(pub, -0.5, 0.4)
         t_neg_off = send(pub, 0.0, 0.3)
-        time.sleep(0.05)
+
+        def settled():    # the node applied the last 0 and ran 0.2 s more (it may lag here)
+            got = [m for _, m in probe.messages["rate"] if stamp_seconds(m) > t_neg_off]
+            return any(m.vector.x == 0.0 for m in got) and \
+                stamp_seconds(got[-1]) > t_neg_off + 0.5
+        assert probe.wait_until(settled, 10.0)
         imus = sorted((m for _, m in probe.messages["imu"]), key=stamp_seconds)
         rates = sorted((m for _, m in probe.messages["rate"]), key=stamp_seconds)
 
@@ -86,8 +92,26 @@ def test_constant_rate_gives_yaw_within_model_drift(tmp_path, defect):
     true_rate = np.array([m.vector.x for m in rates])
     drift = np.array([m.vector.z for m in rates])
 
+    def applied_phase(t_start, t_end, rate):
+        """(start, end, uncertainty) [node clock] of the phase of ``rate`` as the node applied it: from the
+        first step whose true rate is ``rate`` (sent at ``t_start``) to the first one after
+        it that is not (sent at ``t_end``). A switch that arrived within step (t_k-1, t_k]
+        shows at t_k, so the length is known to within the longer of the two steps."""
+        k0 = int(np.searchsorted(t_rate, t_start))
+        while true_rate[k0] != rate:
+            k0 += 1
+        k1 = k0 + int(np.argmax(true_rate[k0:] != rate))
+        assert k1 > k0 and true_rate[k1] != rate
+        # applied after it was sent, and within LATENCY_MAX (stamps: the node's clock, the
+        # send times: this process's clock; the same host clock)
+        for k, sent in ((k0, t_start), (k1, t_end)):
+            assert sent <= t_rate[k] <= sent + LATENCY_MAX, (k, sent, t_rate[k])
+        step = max(t_rate[k0] - t_rate[k0 - 1], t_rate[k1] - t_rate[k1 - 1])
+        return t_rate[k0], t_rate[k1], step
+
     def yaw_change(t_start, t_end, rate, t_after):
-        """Yaw change across a rate phase [t_start, t_end) vs. rate * length + drift."""
+        """Yaw change across a rate phase [t_start, t_end) vs. rate * (the phase as the node
+        applied it) + drift."""
         i0 = np.searchsorted(t_imu, t_start) - 1            # last sample before the phase
         i1 = np.searchsorted(t_imu, t_end + t_after)        # a sample after it settled
         assert i0 >= 0 and i1 < len(t_imu)
@@ -97,8 +121,9 @@ def test_constant_rate_gives_yaw_within_model_drift(tmp_path, defect):
         # trapezoid error bound for an integrand monotone within each step: half its
         # variation times the step, summed
         quad = float(np.sum(0.5 * np.abs(np.diff(drift[sel])) * np.diff(t_rate[sel])))
-        tol = abs(rate) * LATENCY_SPREAD + quad + 4 * 1e-5 * math.sqrt(s1 - s0) + 1e-9
-        expected = rate * (t_end - t_start) + d_int
+        a0, a1, step = applied_phase(t_start, t_end, rate)
+        tol = abs(rate) * step + quad + 4 * 1e-5 * math.sqrt(s1 - s0) + 1e-9
+        expected = rate * (a1 - a0) + d_int
         return yaw[i1] - yaw[i0], expected, tol, d_int
 
     dyaw, expected, tol, d_int = yaw_change(t_on, t_off, 0.5, 0.15)
@@ -109,8 +134,10 @@ def test_constant_rate_gives_yaw_within_model_drift(tmp_path, defect):
     if defect == 0.0:
         # the ideal disk turns by the true rotation: 0.5 rad/s over the publisher's window
         # [t_on, t_off) as it really was (2 s plus one 10 ms publish period, or more when this
-        # test process was descheduled in its publish loop: a 2.16 s window was seen in CI)
-        assert abs(dyaw - 0.5 * (t_off - t_on)) <= 0.5 * (0.012 + LATENCY_SPREAD)
+        # test process was descheduled in its publish loop: a 2.16 s window was seen in CI),
+        # shifted by the two delivery latencies (each in [0, LATENCY_MAX], checked above)
+        assert abs(dyaw - 0.5 * (t_off - t_on)) <= 0.5 * (0.012 + LATENCY_MAX)
+        assert abs(dyaw - expected) <= tol           # exactly the phase it applied
         assert t_off - t_on >= 2.0
     else:
         assert d_int < -4 * tol                               # the drift is real and counted
@@ -118,8 +145,10 @@ def test_constant_rate_gives_yaw_within_model_drift(tmp_path, defect):
     assert dneg < -0.15
     assert abs(dneg - expected_neg) <= tol_neg, (dneg, expected_neg, tol_neg)
 
-    # rate output over steps entirely inside the +0.5 phase: 0.5 + the model's drift
-    inside = (t_imu > t_on + 0.02) & (t_imu < t_off)
+    # rate output over steps entirely inside the +0.5 phase as the node applied it (20 ms
+    # after its start: the readout low-pass settles in ~8 ms): 0.5 + the model's drift
+    a_on, a_off, _ = applied_phase(t_on, t_off, 0.5)
+    inside = (t_imu > a_on + 0.02) & (t_imu < a_off - 0.01)
     assert inside.sum() > 300
     d_inside = np.interp(t_imu[inside], t_rate, drift)
     assert np.all(avz[inside] > 0.0)
