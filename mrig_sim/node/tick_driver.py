@@ -104,6 +104,12 @@ class TickDriver:
                 ("max tick lateness [ms]", ticker.max_late_ns * 1e-6),
                 ("tick grid re-anchored (clock steps)", ticker.reanchored)]
 
+    def destroy_node(self) -> None:
+        """:meth:`close` first (idempotent: the thread stopped, the bag closed), so that no
+        step publishes on a destroyed node, then destroy."""
+        self.close()
+        super().destroy_node()
+
     def _set_tick_period(self, params) -> None:
         """Apply a new ``publish_rate`` to the running driver."""
         if self._step_timer is not None:
