@@ -79,7 +79,8 @@ def model_cpu_pct(values: dict, rate: float, steps: int = 3000) -> float:
 
 
 def measure(rate: float = 1000.0, seconds: float = 10.0, warmup: float = 2.0,
-            record: bool = False, executor: str = "events", state: bool = False) -> dict:
+            record: bool = False, executor: str = "events", state: bool = False,
+            tick: str = "thread") -> dict:
     """Run the node and measure it (see the module docstring); returns the numbers."""
     require_netns()
     with tempfile.TemporaryDirectory(prefix="mrig_bench_") as tmp:
@@ -91,7 +92,8 @@ def measure(rate: float = 1000.0, seconds: float = 10.0, warmup: float = 2.0,
         if state:
             topics += ["orbit", "pattern", "rate", "amplitudes"]
         probe = Probe(topics=topics, depth=20000)
-        proc = NodeProcess(params, cwd=tmp, env={"MRIG_GYRO_EXECUTOR": executor})
+        proc = NodeProcess(params, cwd=tmp, env={"MRIG_GYRO_EXECUTOR": executor,
+                                                 "MRIG_GYRO_TICK": tick})
         try:
             if not probe.wait_until(lambda: len(probe.messages["imu"]) > 0, 30.0):
                 print(proc.output(), file=sys.stderr)
@@ -157,13 +159,16 @@ def main(argv=None) -> int:
     ap.add_argument("--record", action="store_true", help="also record a bag (recording.*)")
     ap.add_argument("--executor", choices=("events", "single"), default="events",
                     help="the node's executor (mrig_gyro_node --executor)")
+    ap.add_argument("--tick", choices=("thread", "timer"), default="thread",
+                    help="the node's wall-clock driver (MRIG_GYRO_TICK): the deadline thread "
+                         "or the rclpy timer")
     ap.add_argument("--state", action="store_true",
                     help="also subscribe to the four resonator/* topics")
     args = ap.parse_args(argv)
     require_netns()
     try:
         r = measure(args.rate, args.seconds, args.warmup, args.record, args.executor,
-                    args.state)
+                    args.state, args.tick)
     except RuntimeError as exc:
         print(exc, file=sys.stderr)
         return 1
@@ -172,7 +177,7 @@ def main(argv=None) -> int:
     received, reported, seen = r["received"], r["reported"], r["seen"]
     period = 1.0 / args.rate
     print(f"mrig_gyro at publish_rate {args.rate:g} Hz, window {window:.2f} s, "
-          f"{args.executor} executor, subscribed: {', '.join(topics)}"
+          f"{args.executor} executor, {args.tick} tick, subscribed: {', '.join(topics)}"
           f"{', recording' if args.record else ''} "
           f"({os.cpu_count()} CPUs; load {os.getloadavg()[0]:.2f})")
     print(f"  node CPU            {cpu_pct:6.1f} % of one core   "

@@ -65,7 +65,10 @@ def test_constant_rate_gives_yaw_within_model_drift(tmp_path, defect):
     # resonator/rate at every step: its x is the per-step truth interpolated below
     values = {**PHYSICS_NOISE_OFF, "publish_rate": 200.0, "resonator_topics_rate": 200.0,
               "defects.stiffness_amplitude": defect,
-              "noise.angle_random_walk": 1e-5, "rate_input.timeout": 0.5,
+              # timeout 5 s: a node process stalled for > 0.5 s on the loaded machine (seen)
+              # applies the queued input late and would time it out in between (the timeout
+              # itself: test_every_rate_input_type_drops_and_timeout)
+              "noise.angle_random_walk": 1e-5, "rate_input.timeout": 5.0,
               "frame_id": "gyro_frame"}
     with RunningNode(tmp_path, values) as run:
         probe = run.probe

@@ -34,7 +34,8 @@ def _window(probe, seconds: float):
             np.array([t for t, _ in items]))
 
 
-def test_thread_tick_stamps_on_the_publish_grid(tmp_path):
+def test_thread_tick_stamps_on_the_publish_grid(tmp_path, monkeypatch):
+    monkeypatch.setenv("MRIG_GYRO_TICK", "thread")     # the node process inherits it
     rate = 500.0
     period = 2_000_000                                   # ns
     values = {"publish_rate": rate, "rate_input.source": "profile",

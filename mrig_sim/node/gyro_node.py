@@ -78,7 +78,7 @@ from .qos import check_node_overrides, imu_qos, overriding_options
 from .raw_imu import ImuPayload
 from .rebuild import Rebuilder, RebuildWorkerError
 from .recorder import NodeRecorder
-from .tick_driver import TickDriver
+from .tick_driver import INPUT_KEEPER_PERIOD, TickDriver
 from .ticker import DeadlineTicker
 
 _THROTTLE = 2.0  # s between repeated warnings of one kind
@@ -112,6 +112,7 @@ class GyroNode(TickDriver, RateSubscription, ParameterRules, Node):
         # create_* below) and the parameter callbacks hold this lock, so they never run
         # during a step (re-entrant: a step may set parameters, _rebuild_failed)
         self._lock = threading.RLock()
+        self._callbacks_waiting = 0
         self._ticker: DeadlineTicker | None = None
         self._step_timer = None
         super().__init__(NODE_NAME, **kwargs)
@@ -193,7 +194,10 @@ class GyroNode(TickDriver, RateSubscription, ParameterRules, Node):
         self._pre_reject: str | None = None
         self.add_pre_set_parameters_callback(self._locked(self._pre_set_parameters))
         self.add_on_set_parameters_callback(self._locked(self._on_set_parameters))
+        self._input_setup_due = None   # a rate_input change accepted on the deadline thread
         self._select_driver()          # the deadline thread, or the rclpy timer (use_sim_time)
+        self.create_timer(INPUT_KEEPER_PERIOD, self._guarded(self._on_input_keeper),
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._diag_timer = self.create_timer(1.0, self._guarded(self._on_diagnostics),
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
@@ -236,8 +240,8 @@ class GyroNode(TickDriver, RateSubscription, ParameterRules, Node):
             return                      # clock did not move (paused sim time)
         self._tick_ns = now_ns
         self._apply_pending()
-        if self._sub is None and self._want_input is not None:
-            self._ensure_input()
+        if self._sub is None and self._want_input is not None and not self._on_tick_thread():
+            self._ensure_input()        # on the deadline thread: _on_input_keeper does it
         if self._origin is None:
             self._origin = tick.t1
             self._topic_input.origin = tick.t1
@@ -415,7 +419,10 @@ class GyroNode(TickDriver, RateSubscription, ParameterRules, Node):
             self._steps.max_jump = _max_jump(new, self._sim_time())
         if changed & {"rate_input.source", "rate_input.type", "rate_input.profile",
                       "rate_input.timeout", "rate_input.max_rate"}:
-            self._setup_input(new)
+            if self._on_tick_thread():
+                self._input_setup_due = new     # subscriptions change on the executor thread
+            else:
+                self._setup_input(new)
 
     # -- service -----------------------------------------------------------------------------
     def _on_reset(self, request, response):

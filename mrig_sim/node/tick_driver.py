@@ -14,15 +14,32 @@ never runs during a step and a step never during a callback.
 
 from __future__ import annotations
 
+import os
 import time
 
 from .ticker import DeadlineTicker
+
+#: environment variable choosing the wall-clock driver: ``thread`` (default: the deadline
+#: thread) or ``timer`` (the rclpy timer, as before; for comparisons, bench/node_1khz.py --tick)
+TICK_ENV = "MRIG_GYRO_TICK"
+
+
+def thread_tick_wanted() -> bool:
+    """False only when ``MRIG_GYRO_TICK=timer``."""
+    return os.environ.get(TICK_ENV, "thread") != "timer"
 
 #: on the wall clock a tick late by up to max(this, 3 periods) catches up on every missed
 #: deadline (back to back, each its own stamp, like the FIFO of a real MEMS IMU that a driver
 #: reads in a burst); later than that the missed ones are skipped. 0.5 s: stalls of the node
 #: process up to 0.25 s were seen on the shared, loaded 2-core machine (bench/node_1khz.py)
 CATCH_UP_S = 0.5
+
+
+#: period [s] of the executor-side timer that creates / destroys the rate-input subscription
+#: for the deadline thread (rclpy entities change on the executor thread only: from the step's
+#: thread, holding the node lock, a change could wait on the executor while the executor
+#: waits on the lock in a callback -- a parameter fuzz test hung that way)
+INPUT_KEEPER_PERIOD = 0.05
 
 
 def period_ns(params) -> int:
@@ -42,8 +59,17 @@ class TickDriver:
         lock = self._lock
 
         def run(*args, **kwargs):
-            with lock:
+            # counted while waiting: the deadline thread lets a waiting callback in first (a
+            # thread that releases and re-takes a lock in a loop would otherwise starve it)
+            self._callbacks_waiting += 1
+            try:
+                lock.acquire()
+            finally:
+                self._callbacks_waiting -= 1
+            try:
                 return callback(*args, **kwargs)
+            finally:
+                lock.release()
         run.__name__ = getattr(callback, "__name__", "callback")
         return run
 
@@ -67,7 +93,7 @@ class TickDriver:
         if self._closed:
             return
         params = self._applied
-        if self._sim_time():
+        if self._sim_time() or not thread_tick_wanted():
             if self._ticker is not None:
                 self._ticker.stop(join=False)
                 self._ticker = None
@@ -89,7 +115,23 @@ class TickDriver:
             self._ticker = ticker
             ticker.start()
 
+    def _on_tick_thread(self) -> bool:
+        ticker = self._ticker
+        return ticker is not None and ticker.is_current_thread()
+
+    def _on_input_keeper(self) -> None:
+        """Executor side: apply a rate_input change accepted in a step, or (re)create the
+        wanted subscription (see INPUT_KEEPER_PERIOD)."""
+        due, self._input_setup_due = self._input_setup_due, None
+        if due is not None:
+            self._setup_input(due)
+        elif self._sub is None and self._want_input is not None:
+            self._ensure_input()
+
     def _thread_step(self, ticker: DeadlineTicker, stamp_ns: int) -> None:
+        give_way = time.monotonic() + 0.05
+        while self._callbacks_waiting > 0 and time.monotonic() < give_way:
+            time.sleep(0.0001)
         with self._lock:
             if ticker is self._ticker:      # a stopped ticker's last step is ignored
                 self._guarded_step(stamp_ns)
@@ -97,7 +139,7 @@ class TickDriver:
     def _tick_values(self) -> list[tuple[str, object]]:
         ticker = self._ticker
         if ticker is None:
-            return [("tick driver", "rclpy timer (use_sim_time)")]
+            return [("tick driver", "rclpy timer")]
         return [("tick driver", "thread, wall-clock deadlines"),
                 ("ticks caught up (late > 1 period)", ticker.late),
                 ("ticks skipped (late > catch-up limit)", ticker.skipped),

@@ -84,6 +84,10 @@ class DeadlineTicker:
         if join and self._thread.is_alive() and threading.current_thread() is not self._thread:
             self._thread.join(timeout)
 
+    def is_current_thread(self) -> bool:
+        """True when called from this ticker's thread (i.e. from ``step``)."""
+        return threading.current_thread() is self._thread
+
     @property
     def running(self) -> bool:
         return self._thread.is_alive() and not self._stop.is_set()
