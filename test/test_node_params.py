@@ -166,9 +166,11 @@ def test_geometry_change_does_not_stall_publication(tmp_path):
         for i, change in enumerate(changes, start=1):
             res = probe.set(change)
             assert res[0].successful, res[0].reason
-            # the worker runs at nice 19: on a loaded machine a rebuild can take seconds
+            # the worker runs at nice 19: on a loaded machine a rebuild can take seconds, and
+            # with two extra busy loops on the 2 cores the first one (behind the start-up
+            # warm-up) did not finish within 30 s
             _, _, kv = probe.wait_diagnostics(
-                lambda lv, m, kv, i=i: kv.get("model rebuilds") == str(i), 30.0)
+                lambda lv, m, kv, i=i: kv.get("model rebuilds") == str(i), 90.0)
             assert kv["model rebuilds"] == str(i)
             windows.append((int(kv["last rebuild submitted at [ns]"]),
                             int(kv["last rebuild applied at [ns]"]),
