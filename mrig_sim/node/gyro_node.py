@@ -1,6 +1,7 @@
 """``GyroNode``: the ROS 2 shell around :class:`mrig_sim.sensor.core.GyroCore` (no physics here).
 
-One timer on the node clock (``publish_rate`` Hz) does, per tick: apply accepted parameter
+The step (``publish_rate`` Hz; on the wall clock a thread with absolute deadlines and grid
+stamps, under ``use_sim_time`` an rclpy timer: :mod:`.tick_driver`) does: apply accepted parameter
 changes (a structure change is prepared in a worker process, :mod:`.rebuild`, and swapped in
 at the first tick after it is ready; other changes are applied inline, ~1-4 ms), turn
 the clock advance into an integration interval (:class:`~mrig_sim.node.inputs.StepClock`:
@@ -34,6 +35,7 @@ trims while the Imu keeps publishing (:mod:`.balance_service`).
 
 from __future__ import annotations
 
+import threading
 import time
 import traceback
 from pathlib import Path
@@ -64,6 +66,7 @@ from .parameter_rules import ParameterRules
 from .rate_subscription import RateSubscription
 from .inputs import InputLossMonitor, StepClock, TopicRateInput
 from .messages import (
+    RESONATOR_KEYS,
     TOPICS,
     RateDecimator,
     SampleMessages,
@@ -75,8 +78,11 @@ from .messages import (
 )
 from .parameters import coerce_overrides, declarations, schema_updates
 from .qos import check_node_overrides, imu_qos, overriding_options
+from .raw_imu import ImuPayload
 from .rebuild import Rebuilder, RebuildWorkerError
 from .recorder import NodeRecorder
+from .tick_driver import INPUT_KEEPER_PERIOD, TickDriver
+from .ticker import DeadlineTicker
 
 _THROTTLE = 2.0  # s between repeated warnings of one kind
 
@@ -99,11 +105,19 @@ def _max_jump(params, sim_time: bool = True) -> float:
     return limit if sim_time else max(limit, WALL_CLOCK_MAX_JUMP)
 
 
-class GyroNode(RateSubscription, ParameterRules, Node):
+class GyroNode(TickDriver, RateSubscription, ParameterRules, Node):
     """The ``mrig_gyro`` node (see the module docstring). Raises ParameterError / ProfileError
     from the constructor when the start parameters are invalid."""
 
     def __init__(self, **kwargs) -> None:
+        # the step runs on its own thread (wall clock, :mod:`.ticker`): every executor callback
+        # of this node (services -- the parameter services too --, subscriptions, timers;
+        # create_* below) and the parameter callbacks hold this lock, so they never run
+        # during a step (re-entrant: a step may set parameters, _rebuild_failed)
+        self._lock = threading.RLock()
+        self._callbacks_waiting = 0
+        self._ticker: DeadlineTicker | None = None
+        self._step_timer = None
         super().__init__(NODE_NAME, **kwargs)
         overrides = getattr(self, "_parameter_overrides", None)
         if isinstance(overrides, dict):
@@ -132,6 +146,10 @@ class GyroNode(RateSubscription, ParameterRules, Node):
         self._applied = params         # what the core runs with
         self._rebuild = None           # (params, future, t_start) of a structure change
         self._rebuilder = Rebuilder()
+        self._rebuilder.warm_up(self._core.model, params)   # one-off worker costs at start-up
+        self._tick_ns = 0              # header stamp of the tick being run
+        self._rebuild_submit_ns = 0    # stamp of the tick that submitted the running rebuild
+        self._last_rebuild_ticks = (0, 0)   # (submit, commit) tick stamps of the last rebuild
         self._last_rebuild_s = 0.0
         self._rebuilds = 0
         self._rebuild_error = ""
@@ -151,6 +169,7 @@ class GyroNode(RateSubscription, ParameterRules, Node):
         clock = self.get_clock()
         self._steps = StepClock(_max_jump(params, self._sim_time()), clock.now().nanoseconds)
         self._messages = SampleMessages()
+        self._imu_payload = ImuPayload()
         self._resonator_due = RateDecimator(float(params["resonator_topics_rate"]),
                                             float(params["publish_rate"]))
         self._pubs = {key: self.create_publisher(spec.msg_class, spec.name, spec.rclpy_qos())
@@ -176,9 +195,12 @@ class GyroNode(RateSubscription, ParameterRules, Node):
             self._recorder = self._open_recording(params)   # RecordingError/OSError: fatal
 
         self._pre_reject: str | None = None
-        self.add_pre_set_parameters_callback(self._pre_set_parameters)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        self._step_timer = self.create_timer(_period(params), self._guarded(self._on_step))
+        self.add_pre_set_parameters_callback(self._locked(self._pre_set_parameters))
+        self.add_on_set_parameters_callback(self._locked(self._on_set_parameters))
+        self._input_setup_due = None   # a rate_input change accepted on the deadline thread
+        self._select_driver()          # the deadline thread, or the rclpy timer (use_sim_time)
+        self.create_timer(INPUT_KEEPER_PERIOD, self._guarded(self._on_input_keeper),
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._diag_timer = self.create_timer(1.0, self._guarded(self._on_diagnostics),
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._balance = BalanceService(self)     # last: it starts a thread
@@ -192,9 +214,9 @@ class GyroNode(RateSubscription, ParameterRules, Node):
     def _guarded(self, callback):
         """Run ``callback``; an unexpected exception is logged and reported in /diagnostics
         (ERROR) instead of ending the node."""
-        def run():
+        def run(*args):
             try:
-                callback()
+                callback(*args)
             except Exception as exc:  # noqa: BLE001
                 where = traceback.extract_tb(exc.__traceback__)[-1]
                 self._callback_error = (f"{callback.__name__} failed: {type(exc).__name__}: "
@@ -213,14 +235,17 @@ class GyroNode(RateSubscription, ParameterRules, Node):
 
     # -- input -------------------------------------------------------------------------------
     # -- the step ----------------------------------------------------------------------------
-    def _on_step(self) -> None:
-        now_ns = self.get_clock().now().nanoseconds
+    def _on_step(self, now_ns: int | None = None) -> None:
+        """One step stamped ``now_ns`` (the deadline thread's grid), or now (rclpy timer)."""
+        if now_ns is None:
+            now_ns = self.get_clock().now().nanoseconds
         tick = self._steps.tick(now_ns)
         if tick is None:
             return                      # clock did not move (paused sim time)
+        self._tick_ns = now_ns
         self._apply_pending()
-        if self._sub is None and self._want_input is not None:
-            self._ensure_input()
+        if self._sub is None and self._want_input is not None and not self._on_tick_thread():
+            self._ensure_input()        # on the deadline thread: _on_input_keeper does it
         if self._origin is None:
             self._origin = tick.t1
             self._topic_input.origin = tick.t1
@@ -255,17 +280,22 @@ class GyroNode(RateSubscription, ParameterRules, Node):
         self._last_sample = sample
         params = core.params
         due = self._resonator_due.due(now_ns)
-        msgs = self._messages.fill(sample, core.state, params, now_ns, resonator=due)
-        for key, msg in msgs.items():
-            pub = self._pubs[key]
-            # nobody listening: skip the DDS send (recording is unaffected)
-            if key == "imu" or pub.get_subscription_count() > 0:
-                pub.publish(msg)
+        frame_id = str(params["frame_id"])
+        # the Imu as CDR bytes from its float row (raw_imu: the recorder's layout, no message
+        # object); the same row goes to the bag
+        row = imu_row(sample, float(params["imu.unmeasured_axis_variance"]),
+                      float(params["imu.angular_velocity_variance"]))
+        self._pubs["imu"].publish(self._imu_payload.build(now_ns, frame_id, row))
+        if due:
+            msgs = self._messages.fill(sample, core.state, params, now_ns, resonator=True)
+            for key in RESONATOR_KEYS:
+                pub = self._pubs[key]
+                # nobody listening: skip the DDS send (recording is unaffected)
+                if pub.get_subscription_count() > 0:
+                    pub.publish(msgs[key])
         rec = self._recorder
         if rec is not None:       # float rows only; the bag writer thread builds the CDR
-            rec.record_step(now_ns, str(params["frame_id"]),
-                            imu_row(sample, float(params["imu.unmeasured_axis_variance"]),
-                                    float(params["imu.angular_velocity_variance"])),
+            rec.record_step(now_ns, frame_id, row,
                             state_rows(sample, core.state) if due else None)
         self._published += 1
 
@@ -352,6 +382,7 @@ class GyroNode(RateSubscription, ParameterRules, Node):
                 self._rebuild_failed(params, exc)
                 return
             self._last_rebuild_s = time.monotonic() - started
+            self._last_rebuild_ticks = (self._rebuild_submit_ns, self._tick_ns)
             self._rebuilds += 1
             self._rebuild_error = ""
             self._commit(params, model)
@@ -360,6 +391,7 @@ class GyroNode(RateSubscription, ParameterRules, Node):
             return
         if core.needs_rebuild(self._applied, target):
             self._rebuild = (target, self._rebuilder.submit(core.model, target), time.monotonic())
+            self._rebuild_submit_ns = self._tick_ns
             return
         names = self._applied.changed_names(target)
         only_node = all(SPECS_BY_NAME[n].group == "node" for n in names)
@@ -383,7 +415,7 @@ class GyroNode(RateSubscription, ParameterRules, Node):
         self._changes_applied += 1
         changed = old.changed_names(new)
         if "publish_rate" in changed:
-            self._step_timer.timer_period_ns = int(round(_period(new) * 1e9))
+            self._set_tick_period(new)
         if changed & {"resonator_topics_rate", "publish_rate"}:
             self._resonator_due.set_rates(float(new["resonator_topics_rate"]),
                                           float(new["publish_rate"]))
@@ -391,7 +423,10 @@ class GyroNode(RateSubscription, ParameterRules, Node):
             self._steps.max_jump = _max_jump(new, self._sim_time())
         if changed & {"rate_input.source", "rate_input.type", "rate_input.profile",
                       "rate_input.timeout", "rate_input.max_rate"}:
-            self._setup_input(new)
+            if self._on_tick_thread():
+                self._input_setup_due = new     # subscriptions change on the executor thread
+            else:
+                self._setup_input(new)
 
     # -- service -----------------------------------------------------------------------------
     def _on_reset(self, request, response):
@@ -472,6 +507,7 @@ class GyroNode(RateSubscription, ParameterRules, Node):
             ("last input age [s]", float(t - last_in) if last_in is not None else "never"),
             ("imu published", self._published),
             ("publish rate [Hz]", float(params["publish_rate"])),
+            *self._tick_values(),
             ("clamped time jumps", self._steps.clamped_count),
             ("effective max jump [s]", float(self._steps.max_jump)),
             ("clamped time [s]", float(self._steps.clamped_total)),
@@ -481,6 +517,9 @@ class GyroNode(RateSubscription, ParameterRules, Node):
             ("predicted sub-steps per second", float(self._predicted_substeps())),
             ("model rebuilds", self._rebuilds),
             ("last rebuild time [s]", float(self._last_rebuild_s)),
+            # header stamps of the ticks that submitted and applied it (published messages)
+            ("last rebuild submitted at [ns]", int(self._last_rebuild_ticks[0])),
+            ("last rebuild applied at [ns]", int(self._last_rebuild_ticks[1])),
             ("rebuild in progress", self._rebuild is not None),
             ("pending parameter change", self._pending_note if self._rebuild is not None
              or self._target is not self._applied else "none"),
@@ -498,6 +537,7 @@ class GyroNode(RateSubscription, ParameterRules, Node):
 
     def _on_diagnostics(self) -> None:
         self._steps.max_jump = _max_jump(self._applied, self._sim_time())   # use_sim_time toggles
+        self._select_driver()
         level, message, values = self.diagnostic_status()
         now_ns = self.get_clock().now().nanoseconds
         msg = diagnostics_message(now_ns, level, message, values)
@@ -529,11 +569,15 @@ class GyroNode(RateSubscription, ParameterRules, Node):
         """Stop the worker, close the bag (every published message is in it). Idempotent."""
         if self._closed:
             return
-        self._closed = True
+        self._closed = True             # _select_driver starts nothing from now on
+        ticker, self._ticker = self._ticker, None
+        if ticker is not None:      # no step after this: the bag gets every published message
+            ticker.stop(join=True)
         self._balance.close()
-        self._rebuilder.shutdown()
-        rec = self._recorder
-        self._close_recording()
+        with self._lock:
+            self._rebuilder.shutdown()
+            rec = self._recorder
+            self._close_recording()
         self.get_logger().info(
             f"mrig_gyro: published {self._published} imu messages"
             + (f"; bag {rec.path} holds {rec.counts.get('imu', 0)}" if rec is not None else ""))
