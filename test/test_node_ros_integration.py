@@ -220,14 +220,24 @@ def test_two_namespaced_gyros_side_by_side(tmp_path):
         assert p1.last("imu").header.frame_id == "robot1/imu_link"
         assert p2.last("imu").header.frame_id == "robot2/imu_link"
         # the graph: each topic of a robot has exactly its node, nothing in the root namespace
+        # (endpoint discovery is asynchronous and per endpoint: a loaded machine was seen to
+        # show robot2's imu delivered while its resonator/orbit endpoint was not yet in the
+        # probe's graph, so the graph is polled up to 10 s before it is asserted)
         graph = p1.node
+
+        def endpoints(r: str) -> dict[str, list[tuple[str, str]]]:
+            found = {topic: [(p.node_namespace, p.node_name)
+                             for p in graph.get_publishers_info_by_topic(f"/{r}/{topic}")]
+                     for topic in ("imu", "resonator/orbit", "resonator/rate")}
+            found["angular_rate (sub)"] = [
+                (s.node_namespace, s.node_name)
+                for s in graph.get_subscriptions_info_by_topic(f"/{r}/angular_rate")]
+            return found
+
         for r in robots:
-            for topic in ("imu", "resonator/orbit", "resonator/rate"):
-                pubs = graph.get_publishers_info_by_topic(f"/{r}/{topic}")
-                assert [(p.node_namespace, p.node_name) for p in pubs] == [(f"/{r}",
-                                                                            "mrig_gyro")]
-            subs = graph.get_subscriptions_info_by_topic(f"/{r}/angular_rate")
-            assert [(s.node_namespace, s.node_name) for s in subs] == [(f"/{r}", "mrig_gyro")]
+            expected = dict.fromkeys(endpoints(r), [(f"/{r}", "mrig_gyro")])
+            p1.wait_until(lambda r=r, expected=expected: endpoints(r) == expected, 10.0)
+            assert endpoints(r) == expected
         assert graph.get_publishers_info_by_topic("/imu") == []
         # a rate sent to robot1 turns robot1 only
         pub = p1.publisher(Vector3Stamped, "angular_rate")
