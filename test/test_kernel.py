@@ -79,7 +79,12 @@ def test_kernel_overrun_and_contact_match_reference(model):
     assert out[True][0][:2] == ["overrun"] * 2 and out[True][5][-1] == "contact"
 
 
-def test_fallback_to_reference_says_so():
+def test_fallback_to_reference_says_so(monkeypatch):
+    # no term is missing from the kernel today (the loops are in it): list one to check the
+    # mechanism that keeps a future term on the reference until it is added
+    from mrig_sim.dynamics import stepper as stepper_module
+
+    monkeypatch.setattr(stepper_module, "KERNEL_MISSING_TERMS", ("control",))
     gyro = GyroModel.from_parameters(ParameterSet({"electrostatics.model": "quartic"}))
 
     class WithControl:                      # a flow with a term the kernel does not have

@@ -36,7 +36,7 @@ import numpy as np
 from numba import types
 from numba.extending import overload
 
-from .terms import flow_rhs, stiffness
+from .terms import controlled_flow_rhs, flow_rhs, stiffness
 
 OK, CONTACT, OVERRUN, NO_STEP = 0, 1, 2, -1
 #: sub-step bound as a fraction of 1/rho (stepper.STABILITY_FRACTION)
@@ -103,22 +103,27 @@ def _refined(x0, x1, x2, x3, h, r0, slope, coef):
 
 
 @numba.njit(cache=True, fastmath=False)
-def substep_length(x, cache, rate, coef, max_step):
-    """h_max [s] at the state and rate (SlowFlowStepper.substep_for; updates ``cache``)."""
+def substep_length(x, cache, rate, coef, max_step, rho_floor):
+    """h_max [s] at the state and rate (SlowFlowStepper.substep_for; updates ``cache``);
+    ``rho_floor`` [1/s]: the loops' rho (0 in open loop), taken as Python's
+    ``max(rho, rho_floor)`` (NaN rho stays NaN: then max_step)."""
     amp2 = x[0] * x[0] + x[1] * x[1] + x[2] * x[2] + x[3] * x[3]
     if (cache[0] == 0.0 or abs(amp2 - cache[1]) > 0.1 * max(cache[1], 1e-12)
             or abs(abs(rate) - cache[2]) > 0.1 * max(cache[2], 1.0)):
         cache[3] = stiffness(x[0], x[1], x[2], x[3], rate, coef)
         cache[0], cache[1], cache[2] = 1.0, amp2, abs(rate)
     rho = cache[3]
+    if rho_floor > rho:
+        rho = rho_floor
     return min(max_step, STABILITY_FRACTION / rho) if rho > 0 else max_step
 
 
 @numba.njit(cache=True, fastmath=False)
-def plan_step(x, cache, coef, max_step, dt, rate, rate_end, max_substeps):
+def plan_step(x, cache, coef, max_step, dt, rate, rate_end, max_substeps, rho_floor):
     """(count, h, skipped) of a step of ``dt`` [s] (count -1: no finite sub-step; see
-    :func:`integrate_step`)."""
-    h_max = substep_length(x, cache, max(abs(rate), abs(rate_end)), coef, max_step)
+    :func:`integrate_step`); ``rho_floor`` as in :func:`substep_length`."""
+    h_max = substep_length(x, cache, max(abs(rate), abs(rate_end)), coef, max_step,
+                           rho_floor)
     capped = max_substeps >= 0
     if h_max > 0.0:
         planned = max(1.0, np.ceil(dt / h_max - 1e-9))     # float: may exceed int64
@@ -198,6 +203,97 @@ def run_substeps(x, cache, counters, coef, gcoef, count, h, skipped, dt, rate, r
 
 
 @numba.njit(cache=True, fastmath=False)
+def _rk4_controlled(x0, x1, x2, x3, c0, c1, c2, c3, h, r0, slope, coef, law):
+    """One RK4 sub-step of :func:`~mrig_sim.dynamics.terms.controlled_flow_rhs` (8 states),
+    base rate r0 + slope t; the arithmetic of the reference's
+    :func:`~mrig_sim.dynamics.control.controlled_substep`."""
+    hh = 0.5 * h
+    rm, r1 = r0 + slope * hh, r0 + slope * h
+    k0 = controlled_flow_rhs(x0, x1, x2, x3, c0, c1, c2, c3, r0, coef, law)
+    k1 = controlled_flow_rhs(x0 + hh * k0[0], x1 + hh * k0[1], x2 + hh * k0[2],
+                             x3 + hh * k0[3], c0 + hh * k0[4], c1 + hh * k0[5],
+                             c2 + hh * k0[6], c3 + hh * k0[7], rm, coef, law)
+    k2 = controlled_flow_rhs(x0 + hh * k1[0], x1 + hh * k1[1], x2 + hh * k1[2],
+                             x3 + hh * k1[3], c0 + hh * k1[4], c1 + hh * k1[5],
+                             c2 + hh * k1[6], c3 + hh * k1[7], rm, coef, law)
+    k3 = controlled_flow_rhs(x0 + h * k2[0], x1 + h * k2[1], x2 + h * k2[2],
+                             x3 + h * k2[3], c0 + h * k2[4], c1 + h * k2[5],
+                             c2 + h * k2[6], c3 + h * k2[7], r1, coef, law)
+    s = h / 6.0
+    return (x0 + s * (k0[0] + 2.0 * (k1[0] + k2[0]) + k3[0]),
+            x1 + s * (k0[1] + 2.0 * (k1[1] + k2[1]) + k3[1]),
+            x2 + s * (k0[2] + 2.0 * (k1[2] + k2[2]) + k3[2]),
+            x3 + s * (k0[3] + 2.0 * (k1[3] + k2[3]) + k3[3]),
+            c0 + s * (k0[4] + 2.0 * (k1[4] + k2[4]) + k3[4]),
+            c1 + s * (k0[5] + 2.0 * (k1[5] + k2[5]) + k3[5]),
+            c2 + s * (k0[6] + 2.0 * (k1[6] + k2[6]) + k3[6]),
+            c3 + s * (k0[7] + 2.0 * (k1[7] + k2[7]) + k3[7]))
+
+
+@numba.njit(cache=True, fastmath=False)
+def run_controlled_substeps(x, loop, cache, counters, coef, law, gcoef, count, h, skipped, dt,
+                            rate, rate_end, diff_t, z, dws):
+    """:func:`run_substeps` with the whole-angle loops (``loop`` (4,) = r_f, q_f, u_A, u_Q,
+    advanced in place; ``law`` the packed control law): RK4 on the 8 states, the thermal and
+    voltage noise on the slow state after each sub-step as in the open loop, then one test
+    (the reference's ``_step_controlled``): a non-finite sum of the 8 components or the rim
+    maximum >= 1 freezes the last finite state as contact (no refinement).  Returns the
+    step's code."""
+    slope = (rate_end - rate) / dt
+    thermal = False
+    for k in range(4):
+        for j in range(4):
+            if diff_t[k, j] != 0.0:
+                thermal = True
+    sc = diff_t * math.sqrt(h)
+    mult = gcoef.shape[0] > 0
+    x0, x1, x2, x3 = x[0], x[1], x[2], x[3]
+    c0, c1, c2, c3 = loop[0], loop[1], loop[2], loop[3]
+    for i in range(count):
+        y0, y1, y2, y3, e0, e1, e2, e3 = _rk4_controlled(x0, x1, x2, x3, c0, c1, c2, c3, h,
+                                                         rate + slope * (i * h), slope, coef,
+                                                         law)
+        if thermal:          # additive SDE increment: w_j = sum_k z_k (B^T sqrt h)_kj
+            w0 = z[i, 0] * sc[0, 0] + z[i, 1] * sc[1, 0] + z[i, 2] * sc[2, 0] + z[i, 3] * sc[3, 0]
+            w1 = z[i, 0] * sc[0, 1] + z[i, 1] * sc[1, 1] + z[i, 2] * sc[2, 1] + z[i, 3] * sc[3, 1]
+            w2 = z[i, 0] * sc[0, 2] + z[i, 1] * sc[1, 2] + z[i, 2] * sc[2, 2] + z[i, 3] * sc[3, 2]
+            w3 = z[i, 0] * sc[0, 3] + z[i, 1] * sc[1, 3] + z[i, 2] * sc[2, 3] + z[i, 3] * sc[3, 3]
+            y0, y1, y2, y3 = y0 + w0, y1 + w1, y2 + w2, y3 + w3
+        if mult:             # Stratonovich voltage noise, Heun
+            dw = dws[i]
+            a0, a1, a2, a3 = flow_rhs(y0, y1, y2, y3, 0.0, gcoef)
+            b0, b1, b2, b3 = flow_rhs(y0 + a0 * dw, y1 + a1 * dw, y2 + a2 * dw, y3 + a3 * dw,
+                                      0.0, gcoef)
+            hd = 0.5 * dw
+            y0, y1 = y0 + hd * (a0 + b0), y1 + hd * (a1 + b1)
+            y2, y3 = y2 + hd * (a2 + b2), y3 + hd * (a3 + b3)
+        # one test for all 8, summed left to right as the reference does
+        finite = math.isfinite(y0 + y1 + y2 + y3 + e0 + e1 + e2 + e3)
+        if not finite or not (math.hypot(y0 + y3, y2 - y1)
+                              + math.hypot(y0 - y3, y2 + y1) < 2.0):
+            if finite:
+                x0, x1, x2, x3 = y0, y1, y2, y3
+                c0, c1, c2, c3 = e0, e1, e2, e3
+            x[0], x[1], x[2], x[3] = x0, x1, x2, x3
+            loop[0], loop[1], loop[2], loop[3] = c0, c1, c2, c3
+            counters[0] += (i + 1) * h
+            counters[1] += i + 1
+            counters[4] = 1.0
+            return CONTACT
+        x0, x1, x2, x3 = y0, y1, y2, y3
+        c0, c1, c2, c3 = e0, e1, e2, e3
+    x[0], x[1], x[2], x[3] = x0, x1, x2, x3
+    loop[0], loop[1], loop[2], loop[3] = c0, c1, c2, c3
+    counters[0] += dt
+    counters[1] += count
+    if skipped > 0.0:
+        counters[2] += 1.0
+        counters[3] += skipped
+        return OVERRUN
+    return int(counters[4])
+
+
+@numba.njit(cache=True, fastmath=False)
 def integrate_step(x, cache, counters, coef, gcoef, max_step, dt, rate, rate_end,
                    max_substeps, diff_t, rng_t, sigma_v, rng_v):
     """Advance ``x`` by ``dt`` [s], base rate ``rate`` -> ``rate_end`` [rad/s].
@@ -210,7 +306,8 @@ def integrate_step(x, cache, counters, coef, gcoef, max_step, dt, rate, rate_end
     if counters[4] == 1.0 or dt == 0.0:
         counters[0] += dt
         return int(counters[4])
-    count, h, skipped = plan_step(x, cache, coef, max_step, dt, rate, rate_end, max_substeps)
+    count, h, skipped = plan_step(x, cache, coef, max_step, dt, rate, rate_end, max_substeps,
+                                  0.0)
     if count < 0:
         return NO_STEP
     thermal = False

@@ -98,14 +98,20 @@ _NO_DIFFUSION = np.zeros((4, 4))
 _NO_NORMALS = np.zeros((0, 4))
 
 
+#: flow attributes naming terms the compiled kernel does not have (none today: the
+#: whole-angle loops are in it, :func:`mrig_sim.dynamics.terms.controlled_flow_rhs`)
+KERNEL_MISSING_TERMS: tuple[str, ...] = ()
+
+
 def kernel_unsupported(flow: SlowFlow) -> str | None:
     """Why the compiled kernel cannot integrate ``flow`` (None: it can).
 
-    A term the kernel does not have yet (e.g. control loops before they are added at the
-    seam of :func:`mrig_sim.dynamics.terms.flow_rhs`) is named here, so the stepper falls
-    back to the reference instead of giving a wrong result.
+    A term the kernel does not have yet (a flow attribute listed in
+    :data:`KERNEL_MISSING_TERMS`, until it is added at the seam of
+    :func:`mrig_sim.dynamics.terms.flow_rhs`) is named here, so the stepper falls back to
+    the reference instead of giving a wrong result.
     """
-    for name in ("control",):
+    for name in KERNEL_MISSING_TERMS:
         if getattr(flow, name, None) is not None:
             return f"the flow has '{name}' terms, which the compiled kernel does not have"
     return None
@@ -139,11 +145,21 @@ class SlowFlowStepper:
         self._control = None                            # whole-angle loops (set_control)
         self._crhs = None
         self._csub = None
-        self._loop: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+        self._law_packed = _NO_FIELD
+        self._la = np.zeros(4)              # loop states (r_f, q_f, u_A, u_Q), kernel-shared
         self._control_rho = 0.0
         self._select_path()
 
-    # -- counters (one array, shared with the kernel) ----------------------------------------
+    # -- loop states and counters (arrays shared with the kernel) ----------------------------
+    @property
+    def _loop(self) -> tuple[float, float, float, float]:
+        la = self._la
+        return (float(la[0]), float(la[1]), float(la[2]), float(la[3]))
+
+    @_loop.setter
+    def _loop(self, value) -> None:
+        self._la[0], self._la[1], self._la[2], self._la[3] = value
+
     @property
     def time(self) -> float:
         """Simulated time [s]."""
@@ -204,10 +220,6 @@ class SlowFlowStepper:
                 warnings.warn(f"SlowFlowStepper: the pure-Python reference integrates this "
                               f"flow ({reason})", RuntimeWarning, stacklevel=3)
                 self._warned = True
-        if reason is None and self._control is not None:
-            # expected, so no warning: the loops' numba sub-step (dynamics/control.py) drives
-            # the reference loop; ``path`` says so
-            reason = "whole-angle control loops"
         self._use_kernel = reason is None
         self._why_reference = reason or ""
 
@@ -252,6 +264,7 @@ class SlowFlowStepper:
         else the law's power-on state at the current slow state."""
         if law is None:
             self._control, self._crhs, self._csub, self._control_rho = None, None, None, 0.0
+            self._law_packed = _NO_FIELD
             self._select_path()
             return
         if loop_state is None:
@@ -264,6 +277,7 @@ class SlowFlowStepper:
         self._crhs = controlled_rhs(self._rhs, law, self._flow.kernel_coefficients())
         self._csub = controlled_substep(self._rhs, law, self._flow.kernel_coefficients())
         self._control_rho = law.spectral_radius(self._flow)
+        self._law_packed = law.packed
         self._select_path()
 
     @property
@@ -449,7 +463,8 @@ class SlowFlowStepper:
         coef = self._flow.packed()
         count, h, skipped = _kernel.plan_step(self._xa, self._cache, coef, self.max_step, dt,
                                               rate, r_end,
-                                              -1 if max_substeps is None else int(max_substeps))
+                                              -1 if max_substeps is None else int(max_substeps),
+                                              self._control_rho)
         if count < 0:
             raise NonFiniteInputError(f"the slow flow's stiffness is not finite at {self._x}")
         diff, mult = self._diffusion, self._mult
@@ -461,8 +476,13 @@ class SlowFlowStepper:
             gcoef, dws = _NO_FIELD, _NO_FIELD
         else:
             gcoef, dws = mult[3].packed(), mult[1] * math.sqrt(h) * mult[2].standard_normal(count)
-        code = _kernel.run_substeps(self._xa, self._cache, counters, coef, gcoef, count, h,
-                                    skipped, dt, rate, r_end, diff_t, z, dws)
+        if self._control is None:
+            code = _kernel.run_substeps(self._xa, self._cache, counters, coef, gcoef, count, h,
+                                        skipped, dt, rate, r_end, diff_t, z, dws)
+        else:           # the whole-angle loops: 8 states (kernel.run_controlled_substeps)
+            code = _kernel.run_controlled_substeps(self._xa, self._la, self._cache, counters,
+                                                   coef, self._law_packed, gcoef, count, h,
+                                                   skipped, dt, rate, r_end, diff_t, z, dws)
         xa = self._xa
         self._x = (float(xa[0]), float(xa[1]), float(xa[2]), float(xa[3]))
         return ("ok", "contact", "overrun")[code]

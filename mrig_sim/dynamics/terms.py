@@ -14,7 +14,7 @@ coefficient vector (no Python objects, so a parameter change is new data, never 
   at the marked call site in :func:`flow_rhs` with its coefficients appended to the packed
   vector (:func:`pack_flow`); nothing else in the kernel changes (docs/model.md section 8.3).
   A term with a state of its own (an integrator of a loop) extends the state the kernel
-  carries in the same place.
+  carries in the same place: :func:`controlled_flow_rhs` (the whole-angle loops, 8 states).
 
 Packed vector (:func:`pack_flow`): ``[kind, body...]`` with kind 0 (quartic: lin 4x4, cor 4x4,
 cub 4x20, row-major) or 1 (exact: the layout of
@@ -30,6 +30,7 @@ import math
 import numba
 import numpy as np
 
+from .control import control_rhs
 from .exact_electrostatics import exact_flow_rhs
 
 #: relative size below which a coefficient is quadrature round-off of an exact zero
@@ -106,10 +107,28 @@ def flow_rhs(x0: float, x1: float, x2: float, x3: float, rate: float,
         d0, d1, d2, d3 = polynomial_rhs(x0, x1, x2, x3, rate, body)
     else:
         d0, d1, d2, d3 = exact_flow_rhs(x0, x1, x2, x3, rate, body)
-    # ---- ONE PLACE for new terms (docs/model.md 8.3): add e.g.
-    #      c0, c1, c2, c3 = control_derivatives(x0, x1, x2, x3, rate, <its coefficients>)
+    # ---- ONE PLACE for new stateless terms (docs/model.md 8.3): add e.g.
+    #      c0, c1, c2, c3 = new_term(x0, x1, x2, x3, rate, <its coefficients>)
     #      d0 += c0; ...   (its coefficients appended to the packed vector by pack_flow)
+    #      Terms with a state of their own go into controlled_flow_rhs below.
     return d0, d1, d2, d3
+
+
+@numba.njit(cache=True, fastmath=False)
+def controlled_flow_rhs(x0: float, x1: float, x2: float, x3: float, c0: float, c1: float,
+                        c2: float, c3: float, rate: float, coef: np.ndarray,
+                        law: np.ndarray) -> tuple[float, float, float, float,
+                                                  float, float, float, float]:
+    """The 8-state field [1/s] of the slow flow plus the whole-angle loops: ``x`` = (a, m, b,
+    n), loop states ``c`` = (r_f, q_f, u_A, u_Q), ``law`` the packed array of
+    :attr:`mrig_sim.dynamics.control.ControlLaw.packed`.  The one place where the kernel adds
+    the loops (terms with a state of their own extend the state here): ``flow_rhs + the
+    actuators' part of control_rhs`` for the slow state (the sum in the order of the
+    reference's :func:`~mrig_sim.dynamics.control.controlled_rhs`, so the same bits), and the
+    loop states' derivatives."""
+    d0, d1, d2, d3 = flow_rhs(x0, x1, x2, x3, rate, coef)
+    e0, e1, e2, e3, h0, h1, h2, h3 = control_rhs(x0, x1, x2, x3, c0, c1, c2, c3, law)
+    return d0 + e0, d1 + e1, d2 + e2, d3 + e3, h0, h1, h2, h3
 
 
 @numba.njit(cache=True, fastmath=False)
