@@ -117,3 +117,33 @@ def test_whole_angle_runs_the_kernel_without_warning():
     st.set_control(None)
     assert st.path == "kernel"
 
+
+
+@pytest.mark.parametrize("extra", [{}, {"electrostatics.model": "quartic", **DEFECTS, **VOLTAGE},
+                                   {"initial.amplitude": 0.05, **TRIMS}],
+                         ids=["default-noise", "quartic-defects-voltage", "exact-trims-windup"])
+def test_controlled_batch_run_in_one_call_is_simulate_bit_for_bit(extra):
+    from mrig_sim.sensor.batch_kernel import integrate_run
+    from mrig_sim.sensor.profiles import parse_profile
+    from mrig_sim.sensor.run import simulate
+
+    params = ParameterSet({"seed": 11, **WA, **extra})
+    profile = parse_profile("steps:0@0,1@0.05,-0.5@0.12")      # breakpoints inside intervals
+    sim = simulate(params, profile, 0.2, 300.0)
+    fast = integrate_run(params, profile, 0.2, 300.0)
+    assert np.array_equal(sim.time, fast.time)
+    assert np.array_equal(sim.state, fast.state)
+    assert fast.status == "ok" and fast.substeps > 0
+    # the loops really ran: the open-loop run of the same parameters differs
+    open_loop = integrate_run({"seed": 11, **WA, **extra, "control.mode": "open_loop"}, profile, 0.2,
+                              300.0)
+    assert not np.array_equal(open_loop.state, fast.state)
+
+
+def test_ensemble_refuses_whole_angle():
+    from mrig_sim.params import ParameterError
+    from mrig_sim.sensor.batch_kernel import run_ensemble
+    from mrig_sim.sensor.profiles import parse_profile
+
+    with pytest.raises(ParameterError, match=r"control\.mode"):
+        run_ensemble([WA], parse_profile("constant:0.5"), 0.01, 200.0)

@@ -350,6 +350,60 @@ def integrate_segments(x, cache, counters, coef, gcoef, max_step, seg_dt, seg_r0
     return codes
 
 
+@numba.njit(cache=True, fastmath=False)
+def integrate_controlled_step(x, loop, cache, counters, coef, law, rho_floor, gcoef, max_step,
+                              dt, rate, rate_end, max_substeps, diff_t, rng_t, sigma_v, rng_v):
+    """:func:`integrate_step` under the whole-angle loops: ``loop`` (4,) the loop states
+    (advanced in place), ``law`` the packed law, ``rho_floor`` [1/s] the loops' rho
+    (``ControlLaw.spectral_radius``); the normals drawn in the same order."""
+    if counters[4] == 1.0 or dt == 0.0:
+        counters[0] += dt
+        return int(counters[4])
+    count, h, skipped = plan_step(x, cache, coef, max_step, dt, rate, rate_end, max_substeps,
+                                  rho_floor)
+    if count < 0:
+        return NO_STEP
+    thermal = False
+    for k in range(4):
+        for j in range(4):
+            if diff_t[k, j] != 0.0:
+                thermal = True
+    z = np.empty((count if thermal else 0, 4))
+    if thermal:
+        for i in range(count):
+            for j in range(4):
+                z[i, j] = normal(rng_t)
+    mult = gcoef.shape[0] > 0
+    dws = np.empty(count if mult else 0)
+    if mult:
+        cv = sigma_v * math.sqrt(h)
+        for i in range(count):
+            dws[i] = cv * normal(rng_v)
+    return run_controlled_substeps(x, loop, cache, counters, coef, law, gcoef, count, h,
+                                   skipped, dt, rate, rate_end, diff_t, z, dws)
+
+
+@numba.njit(cache=True, fastmath=False)
+def integrate_controlled_segments(x, loop, cache, counters, coef, law, rho_floor, gcoef,
+                                  max_step, seg_dt, seg_r0, seg_r1, seg_out, out_states,
+                                  max_substeps, diff_t, rng_t, sigma_v, rng_v):
+    """:func:`integrate_segments` under the whole-angle loops (see
+    :func:`integrate_controlled_step`); the loop states are not written out."""
+    n = seg_dt.shape[0]
+    codes = np.zeros(n, dtype=np.int8)
+    for k in range(n):
+        codes[k] = integrate_controlled_step(x, loop, cache, counters, coef, law, rho_floor,
+                                             gcoef, max_step, seg_dt[k], seg_r0[k],
+                                             seg_r1[k], max_substeps, diff_t, rng_t,
+                                             sigma_v, rng_v)
+        if seg_out[k] >= 0:
+            out_states[seg_out[k], 0] = x[0]
+            out_states[seg_out[k], 1] = x[1]
+            out_states[seg_out[k], 2] = x[2]
+            out_states[seg_out[k], 3] = x[3]
+    return codes
+
+
 @numba.njit(cache=True, fastmath=False, parallel=True)
 def integrate_ensemble(x0s, coefs, coef_len, gcoefs, gcoef_len, max_steps, diff_ts,
                        sigma_vs, seeds, seg_dt, seg_r0, seg_r1, seg_out, n_out):

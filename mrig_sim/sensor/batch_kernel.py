@@ -94,12 +94,20 @@ def integrate_run(params: Mapping[str, object], profile: RateProfile, duration: 
     states = np.empty((len(times), 4))
     states[0] = x
     counters = np.zeros(5)
-    kernel.integrate_segments(
-        x, np.zeros(4), counters, gyro.flow.packed(),
-        np.zeros(0) if gflow is None else gflow.packed(), gyro.max_step, dt, r0, r1, rows,
-        states, -1, np.ascontiguousarray(diffusion.T),
-        np.random.default_rng([seed, THERMAL_STREAM]), sigma_v,
-        np.random.default_rng([seed, VOLTAGE_STREAM]))
+    gcoef = np.zeros(0) if gflow is None else gflow.packed()
+    rng_t = np.random.default_rng([seed, THERMAL_STREAM])
+    rng_v = np.random.default_rng([seed, VOLTAGE_STREAM])
+    law = gyro.control
+    if law is None:
+        kernel.integrate_segments(
+            x, np.zeros(4), counters, gyro.flow.packed(), gcoef, gyro.max_step, dt, r0, r1,
+            rows, states, -1, np.ascontiguousarray(diffusion.T), rng_t, sigma_v, rng_v)
+    else:               # the whole-angle loops, from the law's power-on loop state
+        kernel.integrate_controlled_segments(
+            x, np.array(law.initial_loop_state(x), dtype=float), np.zeros(4), counters,
+            gyro.flow.packed(), law.packed, law.spectral_radius(gyro.flow), gcoef,
+            gyro.max_step, dt, r0, r1, rows, states, -1, np.ascontiguousarray(diffusion.T),
+            rng_t, sigma_v, rng_v)
     return RunStates(times, states, "contact" if counters[4] == 1.0 else "ok",
                      int(counters[1]))
 
@@ -113,6 +121,11 @@ def run_ensemble(param_sets: Sequence[Mapping[str, object]], profile: RateProfil
     psets = [p if isinstance(p, ParameterSet) else ParameterSet(p) for p in param_sets]
     gyros = list(models) if models is not None else [GyroModel.from_parameters(p)
                                                      for p in psets]
+    if any(g.control is not None for g in gyros):
+        from mrig_sim.params.errors import ParameterError  # noqa: PLC0415
+
+        raise ParameterError("control.mode: run_ensemble integrates open_loop runs only "
+                             "(whole_angle: integrate_run per run)")
     times = output_times(duration, output_rate)
     dt, r0, r1, rows = run_segments(profile, times)
     runs = []
