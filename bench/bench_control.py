@@ -2,8 +2,8 @@
 
 The same disk (the default, and the default with unequal trims) stepped in 1 ms steps at
 Omega = 1 rad/s from its steady state, open loop and under ``control.mode: whole_angle``;
-alternating repetitions, the minimum wall time of each (the shared machine's noise is
-one-sided).  Prints us per 1 ms step, sub-steps per step and the ratio.
+alternating repetitions (40 x 200 steps), the minimum wall time of each (the shared
+machine's noise is one-sided).  Prints us per 1 ms step, sub-steps per step and the ratio.
 """
 
 from __future__ import annotations
@@ -14,7 +14,9 @@ from mrig_sim.dynamics.model import GyroModel
 from mrig_sim.dynamics.stepper import SlowFlowStepper
 from mrig_sim.params import ParameterSet
 
-STEPS, REPEATS = 500, 7
+#: short alternating slices, many of them: the minimum of each catches an unpreempted slice
+#: on the shared machine (load 7-10 on 2 cores when measured)
+STEPS, REPEATS = 200, 40
 
 
 def stepper(mode: str, extra: dict) -> SlowFlowStepper:

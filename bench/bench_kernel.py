@@ -14,6 +14,9 @@ Rows (one run, no pass/fail):
   core's FP64 peak (scalar: 2 FMA ports x 2 flops x clock; AVX-512: x 8 lanes); the RK4 chain
   is sequential (each stage needs the previous one), so the scalar peak is the relevant one;
   and the run's own limit: the flops one simulated second needs at that peak;
+* the whole-angle loops in a whole run (``integrate_run``, exact electrostatics, from the
+  set-point amplitude 0.4): real-time factor and the cost ratio to the open loop (per run and
+  per sub-step; minimum of 3 alternating repeats);
 * ensemble (:func:`mrig_sim.sensor.batch_kernel.run_ensemble`): runs of ``--seconds`` at
   1 kHz output per wall second, on 1 and on all threads (numba prange).
 """
@@ -127,6 +130,22 @@ def main(argv=None) -> int:
                      f"{scalar_peak / need:8.0f}x real time at the scalar peak",
                      f"(achieved {d / wall:.0f}x: {d / wall / (scalar_peak / need):.1%}; "
                      f"{simd_peak / need:.0f}x at the AVX-512 peak)"))
+    # the whole-angle loops in the kernel (issue 9: < 30 % added), both modes from the
+    # set-point amplitude, alternating repeats, the minimum wall of each
+    walls: dict[str, tuple[float, int]] = {}
+    for mode in ("open_loop", "whole_angle") * 3:
+        params = ParameterSet({"control.mode": mode, "initial.amplitude": 0.4})
+        gyro = GyroModel.from_parameters(params)
+        integrate_run(params, profile, 0.01, 1000.0, model=gyro)
+        start = time.perf_counter()
+        run = integrate_run(params, profile, d, 1000.0, model=gyro)
+        wall = time.perf_counter() - start
+        if mode not in walls or wall < walls[mode][0]:
+            walls[mode] = (wall, run.substeps)
+    (w0, s0), (w1, s1) = walls["open_loop"], walls["whole_angle"]
+    rows.append(("exact: whole run in one call, whole_angle", f"{d / w1:8.1f}x real time",
+                 f"open_loop {d / w0:.1f}x; cost ratio per run {w1 / w0:.3f}, per sub-step "
+                 f"{(w1 / s1) / (w0 / s0):.3f} ({s1} / {s0} sub-steps)"))
     sets = [{"seed": s, "excitation.ac_voltage": 3.9 + 0.02 * s} for s in range(args.runs)]
     gyros = [GyroModel.from_parameters(ParameterSet(p)) for p in sets]
     run_ensemble(sets[:1], profile, 0.01, 1000.0, models=gyros[:1])

@@ -11,6 +11,11 @@ never a recompile):
   thermomechanical increment ``B sqrt(h) z`` after each sub-step, the Stratonovich voltage
   noise by Heun's scheme, the rim-maximum contact check with the refinement of a non-finite
   sub-step, and the per-tick cap ``max_substeps`` (overrun);
+* :func:`run_controlled_substeps`, :func:`integrate_controlled_step`,
+  :func:`integrate_controlled_segments`: the same under the whole-angle loops (8 states: the
+  slow state and the loop states (r_f, q_f, u_A, u_Q), the field
+  :func:`~mrig_sim.dynamics.terms.controlled_flow_rhs`; the noise on the slow state; the
+  reference's ``_step_controlled`` contact rule; h_max from max(rho, the loops' rho));
 * :func:`integrate_segments`: a whole run (every segment of every output interval) in one call;
 * :func:`integrate_ensemble`: many independent parameter sets and seeds in one call.
 

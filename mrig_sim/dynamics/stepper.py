@@ -28,7 +28,8 @@ status stays ``ok``) and :attr:`overruns` / :attr:`skipped_time` count it.
 
 Paths: :meth:`SlowFlowStepper.step` runs the numba kernel
 (:func:`mrig_sim.dynamics.kernel.integrate_step`, the same arithmetic on the same random
-numbers, bit-identical: ``test/test_kernel.py``) unless ``use_kernel=False`` or a feature of
+numbers, bit-identical: ``test/test_kernel.py``; with the whole-angle loops
+:func:`mrig_sim.dynamics.kernel.run_controlled_substeps`, ``test/test_kernel_control.py``) unless ``use_kernel=False`` or a feature of
 the flow is not in the kernel (:func:`kernel_unsupported`); then it runs the pure-Python
 reference loop below and says so once (a warning naming the reason; :attr:`path`).
 """
