@@ -8,7 +8,8 @@ import sys
 CORE = ["mrig_sim.params", "mrig_sim.resonator.eigen", "mrig_sim.resonator.reduction",
         "mrig_sim.dynamics.model", "mrig_sim.dynamics.analytic", "mrig_sim.dynamics.stepper",
         "mrig_sim.sensor.core", "mrig_sim.sensor.run", "mrig_sim.sensor.profiles",
-        "mrig_sim.sensor.calibration", "mrig_sim.node.balance_worker"]
+        "mrig_sim.sensor.calibration", "mrig_sim.node.balance_worker",
+        "mrig_sim.sensor.control_row"]
 
 
 def test_core_imports_no_rclpy():

@@ -29,7 +29,7 @@ from mrig_sim.recording import recover_bag  # noqa: E402
 
 RATE = 100.0
 STATE_TOPICS = ("/resonator/orbit", "/resonator/pattern", "/resonator/rate",
-                "/resonator/amplitudes")
+                "/resonator/amplitudes", "/resonator/control")
 
 
 def _stamp_ns(msg) -> int:
@@ -103,6 +103,7 @@ def test_bag_is_complete_after_signal(tmp_path, sig):
         assert [ts for ts, _ in msgs[topic]] == [ts for ts, _ in imu], topic
     assert len(msgs["/diagnostics"]) >= 1
     assert types["/resonator/amplitudes"] == "geometry_msgs/msg/QuaternionStamped"
+    assert types["/resonator/control"] == "std_msgs/msg/Float64MultiArray"
     # the input as received
     inputs = msgs["/angular_rate"]
     assert types["/angular_rate"] == "geometry_msgs/msg/Vector3Stamped"

@@ -22,6 +22,7 @@ from mrig_sim.node.messages import (
 )
 from mrig_sim.node.parameters import coerce_overrides, declarations, descriptor_for
 from mrig_sim.params import ALL_SPECS, SPECS_BY_NAME, ParameterSet, defaults, load_yaml
+from mrig_sim.sensor.control_row import control_row
 from mrig_sim.sensor.core import GyroCore
 from mrig_sim.sensor.profiles import parse_profile
 
@@ -111,8 +112,12 @@ def test_messages_from_a_sample_follow_rep145():
     for _ in range(40):
         core.advance(0.005, 0.5)
     sample = core.sample()
-    msgs = sample_messages(sample, core.state, params, 1_500_000_000)
+    msgs = sample_messages(sample, core.state, params, 1_500_000_000,
+                           control=control_row(core))
     assert set(msgs) == set(TOPICS) - {"diagnostics"}
+    assert list(msgs["control"].data) == list(control_row(core))
+    assert set(sample_messages(sample, core.state, params, 0)) == \
+        set(TOPICS) - {"diagnostics", "control"}
     imu = msgs["imu"]
     assert imu.header.stamp.sec == 1 and imu.header.stamp.nanosec == 500_000_000
     assert imu.header.frame_id == "imu_link"
@@ -210,8 +215,9 @@ def test_reused_messages_are_byte_identical_to_fresh_ones():
         sample = core.sample()
         params = core.params.updated({"frame_id": "ab"[k % 2]})
         t_ns = 123_456_789_000 + k * 10_000_000
-        fresh = sample_messages(sample, core.state, params, t_ns)
-        reused = buffers.fill(sample, core.state, params, t_ns)
+        row = control_row(core)
+        fresh = sample_messages(sample, core.state, params, t_ns, control=row)
+        reused = buffers.fill(sample, core.state, params, t_ns, control=row)
         for key in fresh:
             assert serialize_message(fresh[key]) == serialize_message(reused[key]), key
             assert fresh[key] == reused[key]

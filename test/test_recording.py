@@ -56,7 +56,8 @@ from mrig_sim.recording import (
     recover_bag,
     unique_bag_path,
 )
-from mrig_sim.recording.payloads import FLOAT_FIELDS
+from mrig_sim.recording.payloads import FLOAT_FIELDS, UNSTAMPED
+from mrig_sim.sensor.control_row import CONTROL_LABEL
 from mrig_sim.recording.writer import CUSTOM_DATA_FILE
 
 REPO = Path(__file__).resolve().parents[1]
@@ -336,8 +337,11 @@ def test_block_payloads_equal_the_typestore_serialisation(msg_type):
         for data, t, row in zip(layout.build(stamps, values), stamps, values, strict=True):
             msg = TYPESTORE.deserialize_cdr(data, msg_type)
             assert bytes(TYPESTORE.serialize_cdr(msg, msg_type)) == data
-            assert msg.header.frame_id == frame_id
-            assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == t
+            if msg_type in UNSTAMPED:          # resonator/control: no header, fixed label
+                assert msg.layout.dim[0].label == CONTROL_LABEL
+            else:
+                assert msg.header.frame_id == frame_id
+                assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == t
             for name, value in zip(FLOAT_FIELDS[msg_type], row, strict=True):
                 obj = msg
                 base, _, index = name.partition("[")

@@ -283,6 +283,7 @@ def test_recorded_bytes_equal_the_published_messages():
 
     from mrig_sim.node.messages import imu_row, sample_messages, state_rows  # noqa: PLC0415
     from mrig_sim.recording import StampedLayout, canonical_cdr  # noqa: PLC0415
+    from mrig_sim.sensor.control_row import control_row  # noqa: PLC0415
     from mrig_sim.sensor.core import GyroCore  # noqa: PLC0415
 
     core = GyroCore(ParameterSet({"noise.angle_random_walk": 1e-4, "seed": 2}))
@@ -298,11 +299,12 @@ def test_recorded_bytes_equal_the_published_messages():
         {"imu.angular_velocity_variance": 1e-4, "frame_id": "gyro"})))
     for i, (smp, state, params) in enumerate(cases):
         t_ns = 1_700_000_000_000_000_000 + 1_234_567 * i
-        published = sample_messages(smp, state, params, t_ns)
+        control = control_row(core)
+        published = sample_messages(smp, state, params, t_ns, control=control)
         frame = str(params["frame_id"])
         rows = {"imu": imu_row(smp, float(params["imu.unmeasured_axis_variance"]),
                                float(params["imu.angular_velocity_variance"])),
-                **state_rows(smp, state)}
+                **state_rows(smp, state), "control": control}
         for key, row in rows.items():
             msg_type = TOPICS[key].type_name
             (recorded,) = StampedLayout.of(msg_type, frame).build(np.array([t_ns]),

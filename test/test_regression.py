@@ -65,7 +65,7 @@ def bags(tmp_path_factory):
 def test_compare_passes_an_identical_rerun(bags, capsys):
     assert main(["compare", str(bags["rerun"]), str(bags["ref"])]) == 0
     out = capsys.readouterr().out
-    assert "PASS" in out and "8 with byte-identical payloads" in out
+    assert "PASS" in out and "9 with byte-identical payloads" in out
     rep = compare_bags(bags["rerun"], bags["ref"])
     assert rep["bit_identical"] and rep["first_difference"] is None
 

@@ -55,6 +55,7 @@ from mrig_sim.dynamics.budget import MAX_SUBSTEPS_PER_TICK
 from mrig_sim.params.values import NODE_NAME
 from mrig_sim.recording import RecordingError
 from mrig_sim.sensor.budget import model_cost
+from mrig_sim.sensor.control_row import control_row
 from mrig_sim.sensor.core import GyroCore
 from mrig_sim.sensor.errors import ProfileError
 from mrig_sim.sensor.profiles import parse_profile
@@ -255,7 +256,9 @@ class GyroNode(RateSubscription, ParameterRules, Node):
         self._last_sample = sample
         params = core.params
         due = self._resonator_due.due(now_ns)
-        msgs = self._messages.fill(sample, core.state, params, now_ns, resonator=due)
+        control = control_row(core) if due else None          # resonator/control
+        msgs = self._messages.fill(sample, core.state, params, now_ns, resonator=due,
+                                   control=control)
         for key, msg in msgs.items():
             pub = self._pubs[key]
             # nobody listening: skip the DDS send (recording is unaffected)
@@ -266,7 +269,8 @@ class GyroNode(RateSubscription, ParameterRules, Node):
             rec.record_step(now_ns, str(params["frame_id"]),
                             imu_row(sample, float(params["imu.unmeasured_axis_variance"]),
                                     float(params["imu.angular_velocity_variance"])),
-                            state_rows(sample, core.state) if due else None)
+                            state_rows(sample, core.state) | {"control": control}
+                            if due else None)
         self._published += 1
 
     # -- parameters --------------------------------------------------------------------------

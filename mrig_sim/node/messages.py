@@ -17,6 +17,7 @@ Topics (names relative to the node namespace unless absolute; copy into the READ
 | `resonator/pattern` | `geometry_msgs/msg/Vector3Stamped` | reliable, 10 | x = modal pattern angle theta [rad, unwrapped], y = physical antinode angle theta/n [rad], z = K = r q |
 | `resonator/rate` | `geometry_msgs/msg/Vector3Stamped` | reliable, 10 | x = true input rate [rad/s], y = noise-free rate output (instantaneous precession / eta) [rad/s], z = drift = y - x [rad/s] |
 | `resonator/amplitudes` | `geometry_msgs/msg/QuaternionStamped` | reliable, 10 | x, y, z, w = slow amplitudes a, m, b, n (C = a cos + m sin, S = b cos + n sin; gap fractions) |
+| `resonator/control` | `std_msgs/msg/Float64MultiArray` | reliable, 10 | loop states, group voltages, trims, residual split: `data` in the order of `layout.dim[0].label` (mrig_sim/sensor/control_row.py, README "The resonator/control topic") |
 | `/diagnostics` | `diagnostic_msgs/msg/DiagnosticArray` | reliable, 10 | 1 Hz, one status `mrig_gyro: resonator` (OK / WARN / ERROR + key-values) |
 | `angular_rate` (in) | per `rate_input.type` | best effort, 5 | true body rate about +z [rad/s] |
 
@@ -55,6 +56,9 @@ from geometry_msgs.msg import QuaternionStamped, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterEvent
 from sensor_msgs.msg import Imu
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from mrig_sim.sensor.control_row import CONTROL_LABEL, CONTROL_NAMES
 
 #: name of the one DiagnosticStatus the node publishes
 DIAGNOSTIC_NAME = "mrig_gyro: resonator"
@@ -107,6 +111,8 @@ TOPICS: dict[str, TopicSpec] = {t.key: t for t in (
     TopicSpec("rate", "resonator/rate", "geometry_msgs/msg/Vector3Stamped", Vector3Stamped),
     TopicSpec("amplitudes", "resonator/amplitudes", "geometry_msgs/msg/QuaternionStamped",
               QuaternionStamped),
+    TopicSpec("control", "resonator/control", "std_msgs/msg/Float64MultiArray",
+              Float64MultiArray),
     TopicSpec("diagnostics", "/diagnostics", "diagnostic_msgs/msg/DiagnosticArray",
               DiagnosticArray),
 )}
@@ -271,6 +277,22 @@ def fill_amplitudes(msg: QuaternionStamped, state: Iterable[float], frame_id: st
     return msg
 
 
+def fill_control(msg: Float64MultiArray, row: Iterable[float]) -> Float64MultiArray:
+    """``resonator/control``: ``data`` = :func:`~mrig_sim.sensor.control_row.control_row`,
+    one layout dimension labelled with the field names (no header: the topic is published in
+    the same step as the stamped ``resonator/*`` messages, and a bag's log time is that stamp)."""
+    if not msg.layout.dim:
+        size = len(CONTROL_NAMES)
+        msg.layout.dim = [MultiArrayDimension(label=CONTROL_LABEL, size=size, stride=size)]
+        msg.layout.data_offset = 0
+    msg.data = [finite(v) for v in row]
+    return msg
+
+
+def control_message(row: Iterable[float]) -> Float64MultiArray:
+    return fill_control(Float64MultiArray(), row)
+
+
 def imu_message(sample, params: Mapping[str, object], t_ns: int) -> Imu:
     return fill_imu(Imu(), sample, params, t_ns)
 
@@ -301,15 +323,18 @@ class SampleMessages:
 
     def __init__(self) -> None:
         self.messages = {"imu": Imu(), "orbit": Vector3Stamped(), "pattern": Vector3Stamped(),
-                         "rate": Vector3Stamped(), "amplitudes": QuaternionStamped()}
+                         "rate": Vector3Stamped(), "amplitudes": QuaternionStamped(),
+                         "control": Float64MultiArray()}
         self._params = None
         self._imu_params: dict[str, object] = {}
         self._frame_id = ""
 
     def fill(self, sample, state: Iterable[float], params: Mapping[str, object],
-             t_ns: int, resonator: bool = True) -> dict[str, object]:
+             t_ns: int, resonator: bool = True,
+             control: Iterable[float] | None = None) -> dict[str, object]:
         """Fill the messages of one step; ``resonator=False``: the Imu only (the
-        ``resonator/*`` topics are not due, :class:`RateDecimator`)."""
+        ``resonator/*`` topics are not due, :class:`RateDecimator`); ``control``: the row of
+        ``resonator/control`` (None: that message is left out)."""
         m = self.messages
         if params is not self._params:
             self._params = params
@@ -323,13 +348,16 @@ class SampleMessages:
         fill_pattern(m["pattern"], sample, frame_id, t_ns)
         fill_rate(m["rate"], sample, frame_id, t_ns)
         fill_amplitudes(m["amplitudes"], state, frame_id, t_ns)
+        if control is None:
+            return {k: v for k, v in m.items() if k != "control"}
+        fill_control(m["control"], control)
         return m
 
 
 _IMU_PARAMS = ("frame_id", "imu.unmeasured_axis_variance", "imu.angular_velocity_variance")
 
 #: the per-step topics besides the Imu, published at ``resonator_topics_rate``
-RESONATOR_KEYS = ("orbit", "pattern", "rate", "amplitudes")
+RESONATOR_KEYS = ("orbit", "pattern", "rate", "amplitudes", "control")
 
 
 class RateDecimator:
@@ -358,9 +386,10 @@ class RateDecimator:
 
 
 def sample_messages(sample, state: Iterable[float], params: Mapping[str, object],
-                    t_ns: int) -> dict[str, object]:
-    """Every per-step message (new objects), keyed like :data:`TOPICS` (all but diagnostics)."""
-    return SampleMessages().fill(sample, state, params, t_ns)
+                    t_ns: int, control: Iterable[float] | None = None) -> dict[str, object]:
+    """Every per-step message (new objects), keyed like :data:`TOPICS` (all but diagnostics;
+    ``resonator/control`` only with its ``control`` row)."""
+    return SampleMessages().fill(sample, state, params, t_ns, control=control)
 
 
 def worst_level(*levels: str) -> str:

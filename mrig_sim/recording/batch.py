@@ -6,7 +6,8 @@ same topics, types, QoS and message builders (:mod:`mrig_sim.node.messages`), so
 offline bag and a node bag differ only in timing.
 
 * Topics (root namespace): ``/imu`` every output sample, ``/resonator/orbit``,
-  ``/resonator/pattern``, ``/resonator/rate``, ``/resonator/amplitudes`` at
+  ``/resonator/pattern``, ``/resonator/rate``, ``/resonator/amplitudes``,
+  ``/resonator/control`` (:mod:`mrig_sim.sensor.control_row`) at
   ``resonator_topics_rate`` (the node's rule, :class:`~mrig_sim.node.messages.RateDecimator`;
   every sample when it is at least the output rate); ``/diagnostics`` once per
   simulated second; ``/parameter_events`` one event with every parameter as
@@ -51,6 +52,7 @@ import numpy as np
 import mrig_sim
 from mrig_sim.params import ParameterSet
 from mrig_sim.params.values import NODE_NAME
+from mrig_sim.sensor.control_row import control_row
 from mrig_sim.sensor.core import GyroCore
 from mrig_sim.sensor.profiles import RateProfile
 
@@ -123,7 +125,7 @@ def _diagnostic_values(core: GyroCore, sample, published: int) -> list[tuple[str
     from mrig_sim.node.messages import resonator_values  # noqa: PLC0415
 
     params = core.params
-    return resonator_values(sample, params, core.model) + [
+    return resonator_values(sample, params, core.model) + core.control_values() + [
         ("rate input source", "profile"),
         ("rate input", str(params["rate_input.profile"])),
         ("imu published", published),
@@ -271,6 +273,7 @@ def write_batch_bag(path: str | Path, params: Mapping[str, object], profile: Rat
             if resonator_due.due(t_ns):
                 for key, row in state_rows(sample, core.state).items():
                     block.add(key, t_ns, row)
+                block.add("control", t_ns, control_row(core))
             block.add("angular_rate", t_ns, (0.0, 0.0, float(profile.rate(t))))
             if k > 0 and t_ns // NS > int(round((k - 1) * period_ns)) // NS:
                 count += write_block(block.frame_id)

@@ -4,7 +4,9 @@ The gyro's per-step messages (``sensor_msgs/msg/Imu``, ``geometry_msgs/msg/Vecto
 ``geometry_msgs/msg/QuaternionStamped``) are a ``std_msgs/Header`` followed only by float64
 fields. For one ``frame_id`` their CDR is therefore a fixed byte string in which only the
 stamp (bytes 4-12: int32 sec, uint32 nanosec after the 4-byte encapsulation header) and the
-float64 tail (the last ``8 k`` bytes, 8-aligned, no padding in between) change.
+float64 tail (the last ``8 k`` bytes, 8-aligned, no padding in between) change. The same
+holds for ``resonator/control`` (``std_msgs/msg/Float64MultiArray`` with its fixed layout
+label, :mod:`mrig_sim.sensor.control_row`): there only the ``data`` tail changes (no stamp).
 
 :class:`StampedLayout` takes that fixed string from the rosbags typestore (its serialiser
 writes zeroed padding), then fills a whole block of messages with numpy: a (n, size) byte array,
@@ -17,6 +19,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from mrig_sim.sensor.control_row import CONTROL_LABEL, CONTROL_NAMES
 
 from .typestore import TYPESTORE
 
@@ -34,12 +38,23 @@ FLOAT_FIELDS: dict[str, tuple[str, ...]] = {
     ),
     "geometry_msgs/msg/Vector3Stamped": ("vector.x", "vector.y", "vector.z"),
     "geometry_msgs/msg/QuaternionStamped": tuple(f"quaternion.{c}" for c in "xyzw"),
+    # resonator/control: no header (frame_id and stamp unused), a fixed layout label
+    "std_msgs/msg/Float64MultiArray": tuple(f"data[{i}]" for i in range(len(CONTROL_NAMES))),
 }
+#: types without a std_msgs/Header: :meth:`StampedLayout.build` writes no stamp
+UNSTAMPED = frozenset({"std_msgs/msg/Float64MultiArray"})
 
 
 def _zero_message(msg_type: str, frame_id: str):
     """A typestore message of ``msg_type`` with every float zero and ``frame_id`` set."""
     ts = TYPESTORE.types
+    if msg_type == "std_msgs/msg/Float64MultiArray":
+        size = len(CONTROL_NAMES)
+        dim = ts["std_msgs/msg/MultiArrayDimension"](label=CONTROL_LABEL, size=size,
+                                                      stride=size)
+        return ts[msg_type](layout=ts["std_msgs/msg/MultiArrayLayout"](dim=[dim],
+                                                                        data_offset=0),
+                            data=np.zeros(size, dtype=np.float64))
     header = ts["std_msgs/msg/Header"](stamp=ts["builtin_interfaces/msg/Time"](sec=0, nanosec=0),
                                       frame_id=frame_id)
     if msg_type == "sensor_msgs/msg/Imu":
@@ -97,10 +112,11 @@ class StampedLayout:
         n, size = len(t), self.size
         block = np.empty((n, size), dtype=np.uint8)
         block[:] = self.template
-        stamp = np.empty((n, 2), dtype="<u4")
-        stamp[:, 0] = (t // NS).astype("<i4").view("<u4")
-        stamp[:, 1] = (t % NS).astype("<u4")
-        block[:, 4:12] = stamp.view(np.uint8).reshape(n, 8)
+        if self.msg_type not in UNSTAMPED:
+            stamp = np.empty((n, 2), dtype="<u4")
+            stamp[:, 0] = (t // NS).astype("<i4").view("<u4")
+            stamp[:, 1] = (t % NS).astype("<u4")
+            block[:, 4:12] = stamp.view(np.uint8).reshape(n, 8)
         block[:, size - 8 * self.floats:] = vals.view(np.uint8).reshape(n, 8 * self.floats)
         raw = block.tobytes()
         return [raw[i:i + size] for i in range(0, n * size, size)]

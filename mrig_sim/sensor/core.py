@@ -400,8 +400,15 @@ class GyroCore:
 
     def control_values(self) -> list[tuple[str, object]]:
         """Key-values of the control loops for /diagnostics."""
+        from .control_row import residual_split  # noqa: PLC0415
+
         st = self.control_state()
-        values: list[tuple[str, object]] = [("control mode", st["mode"])]
+        split, axis = residual_split(self._model)
+        values: list[tuple[str, object]] = [
+            ("control mode", st["mode"]),
+            ("trim voltages [V]", " ".join(f"{float(v):.6g}" for v in
+                                           self._params["excitation.trim_voltages"])),
+            ("residual split [Hz]", split), ("residual split axis [rad]", axis)]
         if len(st) == 1:
             return values
         return values + [

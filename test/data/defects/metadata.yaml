@@ -39,11 +39,11 @@ rosbag2_bagfile_information:
   files:
   - duration:
       nanoseconds: 1000000000
-    message_count: 158
+    message_count: 184
     path: defects.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 158
+  message_count: 184
   relative_file_paths:
   - defects.mcap
   ros_distro: rosbags
@@ -166,6 +166,29 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/QuaternionStamped
       type_description_hash: 
         RIHS01_381add86c6c3160644d228ca342182c7fd6c7fab11c7a85ad817a9cc22dbac6e
+  - message_count: 26
+    topic_metadata:
+      name: /resonator/control
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 854775807
+          sec: 9223372036
+        depth: 10
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 854775807
+          sec: 9223372036
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 854775807
+          sec: 9223372036
+        reliability: reliable
+      serialization_format: cdr
+      type: std_msgs/msg/Float64MultiArray
+      type_description_hash: 
+        RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
   - message_count: 1
     topic_metadata:
       name: /diagnostics
