@@ -167,3 +167,32 @@ def test_open_loop_batch_bag_also_has_the_topic(tmp_path):
     rows = [list(m.data) for _, _, m in got["/resonator/control"]]
     assert len(rows) == 11 and all(_value(r, "mode") == 0.0 for r in rows)
     assert all(math.isfinite(v) for r in rows for v in r)
+
+
+def test_analyze_summarises_the_control_topic_per_segment(tmp_path, capsys):
+    from mrig_sim.analysis.analyze import analyze, format_table
+    from mrig_sim.analysis.bagdata import read_bag
+
+    run = write_batch_bag(tmp_path / "w", ParameterSet(WHOLE_ANGLE),
+                          parse_profile("steps:0@0,2@0.4"), 0.8, 200.0)
+    rep = analyze(read_bag(run.path)).report
+    got, _ = _read(run.path)
+    rows = [(ts, list(m.data)) for ts, _, m in got["/resonator/control"]]
+    t0 = got["/imu"][0][0]
+    for seg in rep["segments"]:
+        st = seg["control"]
+        # independently: the rows AnyReader gives in the segment's fit window
+        inside = [r for ts, r in rows
+                  if seg["fit_t_start"] - 1e-9 <= (ts - t0) / 1e9 <= seg["t_end"] + 1e-9]
+        assert st["samples"] == len(inside) > 5 and st["whole_angle_fraction"] == 1.0
+        err = np.array([_value(r, "amplitude_error") for r in inside])
+        q = np.array([_value(r, "quadrature_filtered") for r in inside])
+        assert st["amplitude_error_mean"] == pytest.approx(np.mean(err), rel=1e-12, abs=1e-18)
+        assert st["quadrature_abs_max"] == np.max(np.abs(q))
+        assert st["amplitude_saturated_fraction"] == 0.0
+    open_run = write_batch_bag(tmp_path / "o", ParameterSet({}), parse_profile("constant:0"),
+                               0.2, 100.0)
+    (seg,) = analyze(read_bag(open_run.path)).report["segments"]
+    assert seg["control"]["whole_angle_fraction"] == 0.0
+    assert seg["control"]["amplitude_error_mean"] is None
+    assert "segment 0 control" not in format_table(analyze(read_bag(open_run.path)).report)

@@ -47,6 +47,9 @@ tens of ms, while segments are normally seconds long):
 * ``angle_error_rad``: Imu yaw (unwrapped) minus the true angle at the segment end (since the
   start of the run), ``segment_angle_error_rad`` the part accumulated within the segment;
 * mean energy E, quadrature q, major semi-axis r; worst ``/diagnostics`` level in the segment;
+* ``control``: the segment's ``resonator/control`` over the fit window
+  (:func:`~mrig_sim.analysis.control_summary.control_stats`: amplitude error and filtered
+  quadrature under whole_angle, saturated fractions; null for a bag without the topic);
 * ``trim_voltages`` and ``control_mode`` of the segment's epoch (also listed per epoch in
   ``summary.epoch_settings``: index, start, trims, control mode; ``control.mode`` defaults to
   ``open_loop`` when the bag does not record it).
@@ -76,6 +79,7 @@ import numpy as np
 from mrig_sim.params import CORE_NAMES, ParameterError, ParameterSet
 
 from .bagdata import BagData, BagError
+from .control_summary import control_lines, control_stats
 
 #: default fraction of each segment skipped before the fit window
 SETTLE_FRACTION = 0.25
@@ -387,6 +391,7 @@ def segment_stats(data: BagData, seg: Segment, win: np.ndarray, model, true_ang:
         "quadrature_mean": float(np.mean(data.quadrature[win])),
         "major_mean": float(np.mean(data.major[win])),
         "diagnostic_level": worst,
+        "control": control_stats(data, float(t[0]), float(t[-1])),
         **epoch_settings(epoch_values),
         "parameters": {k: epoch_values[k] for k in sorted(epoch_values) if k in CORE_NAMES},
     }
@@ -546,6 +551,7 @@ def format_table(report: dict) -> str:
         trims = ", ".join(f"{t:+.4f}" for t in e["trim_voltages"])
         lines.append(f"epoch {e['index']} from t = {e['t_start']:.3f} s: trims [{trims}] V, "
                      f"control {e['control_mode']}")
+    lines.extend(control_lines(report["segments"]))
     lines.append(f"final angle: true {s['final_true_angle_rad']:+.6f} rad, estimated "
                  f"{s['final_estimated_angle_rad']:+.6f} rad, error "
                  f"{s['final_angle_error_rad']:+.3e} rad; max |drift| "

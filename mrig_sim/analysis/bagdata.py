@@ -32,6 +32,7 @@ OPTIONAL_TOPICS = {
     "amplitudes": ("resonator/amplitudes", "geometry_msgs/msg/QuaternionStamped"),
     "diagnostics": ("diagnostics", "diagnostic_msgs/msg/DiagnosticArray"),
     "parameter_events": ("parameter_events", "rcl_interfaces/msg/ParameterEvent"),
+    "control": ("resonator/control", "std_msgs/msg/Float64MultiArray"),
 }
 RECOVER_HINT = "recover it with: python -m mrig_sim.recording {path}"
 
@@ -86,6 +87,10 @@ class BagData:
     events: list[ParameterEvent] = field(default_factory=list)
     diagnostics: list[tuple[float, str, str]] = field(default_factory=list)
     diagnostic_values: dict[str, str] = field(default_factory=dict)   # of the last status
+    # resonator/control (absent in bags before it existed): stamps [ns] and one column per
+    # field, named by the message's own layout label (mrig_sim/sensor/control_row.py)
+    control_stamps_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    control: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def samples(self) -> int:
@@ -236,6 +241,10 @@ def _collect(reader, names: dict[str, str], node_name: str | None):
         elif key in ("orbit", "pattern", "rate"):
             v = msg.vector
             rows[key].append((ts, v.x, v.y, v.z))
+        elif key == "control":
+            dims = msg.layout.dim
+            rows[key].append((ts, dims[0].label if len(dims) else "",
+                              np.asarray(msg.data, dtype=float)))
         elif key == "parameter_events":
             if node_name and msg.node and msg.node != node_name:
                 continue
@@ -324,7 +333,23 @@ def read_bag(path: str | Path, overrides: dict[str, object] | None = None) -> Ba
         parameters=params, events=events,
         diagnostics=[((ts - t0) / 1e9, lvl, text) for ts, lvl, text, _
                      in rows.get("diagnostics", [])],
-        diagnostic_values=rows["diagnostics"][-1][3] if rows.get("diagnostics") else {})
+        diagnostic_values=rows["diagnostics"][-1][3] if rows.get("diagnostics") else {},
+        **_control_columns(rows.get("control", [])))
+
+
+def _control_columns(rows: list) -> dict:
+    """``control_stamps_ns`` and ``control`` of :class:`BagData` from the ``resonator/control``
+    rows (those whose label and length agree with the first one)."""
+    if not rows:
+        return {}
+    label, size = rows[0][1], len(rows[0][2])
+    names = label.split(",") if label else [f"data[{i}]" for i in range(size)]
+    keep = [r for r in rows if r[1] == label and len(r[2]) == size == len(names)]
+    if not keep:
+        return {}
+    table = np.array([r[2] for r in keep], dtype=float)
+    return {"control_stamps_ns": np.array([r[0] for r in keep], dtype=np.int64),
+            "control": {n: table[:, i] for i, n in enumerate(names)}}
 
 
 def _initial_parameters(custom: dict[str, str], events: Iterable, bag_dir: Path
