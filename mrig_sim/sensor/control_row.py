@@ -94,4 +94,6 @@ def control_row(core) -> tuple[float, ...]:
         flags = (0.0, 0.0)
     split, axis = residual_split(core.model)
     row = (MODE_CODES.get(str(st["mode"]), -1.0), *loops, *dc, *ac, *flags, *trims, split, axis)
+    if math.isfinite(sum(row)):       # fast path: a finite sum means every value is finite
+        return tuple(map(float, row))
     return tuple(_finite(v) for v in row)
