@@ -87,9 +87,9 @@ class BagData:
     events: list[ParameterEvent] = field(default_factory=list)
     diagnostics: list[tuple[float, str, str]] = field(default_factory=list)
     diagnostic_values: dict[str, str] = field(default_factory=dict)   # of the last status
-    # resonator/control (absent in bags before it existed): stamps [ns] and one column per
-    # field, named by the message's own layout label (mrig_sim/sensor/control_row.py)
-    control_stamps_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    # resonator/control (empty for bags before it existed): "stamp_ns" (log times [ns]) and
+    # one column per field, named by the message's own layout label (sensor/control_row.py);
+    # its own time base (resonator_topics_rate), so not clipped with the sample arrays
     control: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property
@@ -338,8 +338,8 @@ def read_bag(path: str | Path, overrides: dict[str, object] | None = None) -> Ba
 
 
 def _control_columns(rows: list) -> dict:
-    """``control_stamps_ns`` and ``control`` of :class:`BagData` from the ``resonator/control``
-    rows (those whose label and length agree with the first one)."""
+    """``control`` of :class:`BagData` from the ``resonator/control`` rows (those whose label
+    and length agree with the first one)."""
     if not rows:
         return {}
     label, size = rows[0][1], len(rows[0][2])
@@ -348,8 +348,8 @@ def _control_columns(rows: list) -> dict:
     if not keep:
         return {}
     table = np.array([r[2] for r in keep], dtype=float)
-    return {"control_stamps_ns": np.array([r[0] for r in keep], dtype=np.int64),
-            "control": {n: table[:, i] for i, n in enumerate(names)}}
+    columns = {n: table[:, i] for i, n in enumerate(names)}
+    return {"control": {"stamp_ns": np.array([r[0] for r in keep], dtype=np.int64), **columns}}
 
 
 def _initial_parameters(custom: dict[str, str], events: Iterable, bag_dir: Path

@@ -25,7 +25,7 @@ def control_stats(data: BagData, t_lo: float, t_hi: float) -> dict | None:
     c = data.control
     if not c or any(k not in c for k in NEEDED):
         return None
-    t = (data.control_stamps_ns - data.t0_ns) / 1e9
+    t = (c["stamp_ns"] - data.t0_ns) / 1e9
     sel = (t >= t_lo - 1e-9) & (t <= t_hi + 1e-9)
     if not np.any(sel):
         return None

@@ -256,7 +256,9 @@ class GyroNode(RateSubscription, ParameterRules, Node):
         self._last_sample = sample
         params = core.params
         due = self._resonator_due.due(now_ns)
-        control = control_row(core) if due else None          # resonator/control
+        control = control_row(core) if due and (    # resonator/control: only when used
+            self._recorder is not None or self._pubs["control"].get_subscription_count()) \
+            else None
         msgs = self._messages.fill(sample, core.state, params, now_ns, resonator=due,
                                    control=control)
         for key, msg in msgs.items():
@@ -270,7 +272,7 @@ class GyroNode(RateSubscription, ParameterRules, Node):
                             imu_row(sample, float(params["imu.unmeasured_axis_variance"]),
                                     float(params["imu.angular_velocity_variance"])),
                             state_rows(sample, core.state) | {"control": control}
-                            if due else None)
+                            if due and control is not None else None)
         self._published += 1
 
     # -- parameters --------------------------------------------------------------------------
