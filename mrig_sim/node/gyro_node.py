@@ -57,6 +57,7 @@ from mrig_sim.dynamics.budget import MAX_SUBSTEPS_PER_TICK
 from mrig_sim.params.values import NODE_NAME
 from mrig_sim.recording import RecordingError
 from mrig_sim.sensor.budget import model_cost
+from mrig_sim.sensor.control_row import control_row
 from mrig_sim.sensor.core import GyroCore
 from mrig_sim.sensor.errors import ProfileError
 from mrig_sim.sensor.profiles import parse_profile
@@ -286,17 +287,22 @@ class GyroNode(TickDriver, RateSubscription, ParameterRules, Node):
         row = imu_row(sample, float(params["imu.unmeasured_axis_variance"]),
                       float(params["imu.angular_velocity_variance"]))
         self._pubs["imu"].publish(self._imu_payload.build(now_ns, frame_id, row))
+        control = None
         if due:
-            msgs = self._messages.fill(sample, core.state, params, now_ns, resonator=True)
+            if self._recorder is not None or self._pubs["control"].get_subscription_count():
+                control = control_row(core)     # resonator/control: built only when used
+            msgs = self._messages.fill(sample, core.state, params, now_ns, resonator=True,
+                                       control=control)
             for key in RESONATOR_KEYS:
                 pub = self._pubs[key]
                 # nobody listening: skip the DDS send (recording is unaffected)
-                if pub.get_subscription_count() > 0:
+                if key in msgs and pub.get_subscription_count() > 0:
                     pub.publish(msgs[key])
         rec = self._recorder
         if rec is not None:       # float rows only; the bag writer thread builds the CDR
             rec.record_step(now_ns, frame_id, row,
-                            state_rows(sample, core.state) if due else None)
+                            state_rows(sample, core.state) | {"control": control}
+                            if due and control is not None else None)
         self._published += 1
 
     # -- parameters --------------------------------------------------------------------------
