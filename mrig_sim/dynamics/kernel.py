@@ -299,22 +299,10 @@ def run_controlled_substeps(x, loop, cache, counters, coef, law, gcoef, count, h
 
 
 @numba.njit(cache=True, fastmath=False)
-def integrate_step(x, cache, counters, coef, gcoef, max_step, dt, rate, rate_end,
-                   max_substeps, diff_t, rng_t, sigma_v, rng_v):
-    """Advance ``x`` by ``dt`` [s], base rate ``rate`` -> ``rate_end`` [rad/s].
-
-    ``gcoef``: packed dF/dW of the voltage noise (empty: none), ``sigma_v`` its strength;
-    ``diff_t``: B^T (4x4; all zero: no thermal noise); ``max_substeps`` < 0: no cap.  The
-    normals are drawn as the reference draws them: the thermal (count, 4) block from
-    ``rng_t``, then ``count`` voltage normals from ``rng_v``.  Returns the step's code.
-    """
-    if counters[4] == 1.0 or dt == 0.0:
-        counters[0] += dt
-        return int(counters[4])
-    count, h, skipped = plan_step(x, cache, coef, max_step, dt, rate, rate_end, max_substeps,
-                                  0.0)
-    if count < 0:
-        return NO_STEP
+def _draw_normals(count, h, diff_t, rng_t, gcoef, sigma_v, rng_v):
+    """The normals of ``count`` sub-steps of length h [s], drawn as the reference draws them:
+    the thermal (count, 4) block from ``rng_t`` (empty when ``diff_t`` is all zero), then the
+    ``count`` voltage increments sigma_v sqrt(h) N from ``rng_v`` (empty without ``gcoef``)."""
     thermal = False
     for k in range(4):
         for j in range(4):
@@ -331,6 +319,27 @@ def integrate_step(x, cache, counters, coef, gcoef, max_step, dt, rate, rate_end
         cv = sigma_v * math.sqrt(h)
         for i in range(count):
             dws[i] = cv * normal(rng_v)
+    return z, dws
+
+
+@numba.njit(cache=True, fastmath=False)
+def integrate_step(x, cache, counters, coef, gcoef, max_step, dt, rate, rate_end,
+                   max_substeps, diff_t, rng_t, sigma_v, rng_v):
+    """Advance ``x`` by ``dt`` [s], base rate ``rate`` -> ``rate_end`` [rad/s].
+
+    ``gcoef``: packed dF/dW of the voltage noise (empty: none), ``sigma_v`` its strength;
+    ``diff_t``: B^T (4x4; all zero: no thermal noise); ``max_substeps`` < 0: no cap.  The
+    normals are drawn as the reference draws them: the thermal (count, 4) block from
+    ``rng_t``, then ``count`` voltage normals from ``rng_v``.  Returns the step's code.
+    """
+    if counters[4] == 1.0 or dt == 0.0:
+        counters[0] += dt
+        return int(counters[4])
+    count, h, skipped = plan_step(x, cache, coef, max_step, dt, rate, rate_end, max_substeps,
+                                  0.0)
+    if count < 0:
+        return NO_STEP
+    z, dws = _draw_normals(count, h, diff_t, rng_t, gcoef, sigma_v, rng_v)
     return run_substeps(x, cache, counters, coef, gcoef, count, h, skipped, dt, rate,
                         rate_end, diff_t, z, dws)
 
@@ -368,22 +377,7 @@ def integrate_controlled_step(x, loop, cache, counters, coef, law, rho_floor, gc
                                   rho_floor)
     if count < 0:
         return NO_STEP
-    thermal = False
-    for k in range(4):
-        for j in range(4):
-            if diff_t[k, j] != 0.0:
-                thermal = True
-    z = np.empty((count if thermal else 0, 4))
-    if thermal:
-        for i in range(count):
-            for j in range(4):
-                z[i, j] = normal(rng_t)
-    mult = gcoef.shape[0] > 0
-    dws = np.empty(count if mult else 0)
-    if mult:
-        cv = sigma_v * math.sqrt(h)
-        for i in range(count):
-            dws[i] = cv * normal(rng_v)
+    z, dws = _draw_normals(count, h, diff_t, rng_t, gcoef, sigma_v, rng_v)
     return run_controlled_substeps(x, loop, cache, counters, coef, law, gcoef, count, h,
                                    skipped, dt, rate, rate_end, diff_t, z, dws)
 
