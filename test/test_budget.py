@@ -200,3 +200,23 @@ def test_stamp_gaps_with_jitter_and_heavy_loss():
         mon.observe(stamps[k])
     truth = len(stamps) - len(keep)
     assert abs(mon.estimated_lost - truth) < 0.02 * truth, (mon.estimated_lost, truth)
+
+
+def test_stamp_gaps_when_no_two_received_messages_are_consecutive():
+    """A flood read slower than it is sent: every received message is 4..9 periods after the
+    previous one (what the node saw from a 5 kHz flood; the shortest interval is then 4
+    periods, and taking it as the period counted 3 % too few). The count is exact."""
+    rng = np.random.default_rng(3)
+    period = 200_000
+    index = np.cumsum(rng.integers(4, 10, size=3000))
+    index = np.concatenate([np.arange(40), 40 + index])     # a paced lead-in, then the flood
+    mon = InputLossMonitor()
+    for k in index:
+        mon.observe(10**9 + int(k) * period)
+    assert mon.estimated_lost == int(index[-1]) + 1 - len(index)
+    # every interval an even multiple (2, 4, 6 periods): indistinguishable from a publisher
+    # at half the rate, so the count is a lower bound
+    mon = InputLossMonitor()
+    for k in 2 * np.cumsum(rng.integers(1, 4, size=500)):
+        mon.observe(10**9 + int(k) * period)
+    assert 0 < mon.estimated_lost <= 2 * 1500

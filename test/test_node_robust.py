@@ -417,9 +417,9 @@ def test_analyze_angle_error_of_an_ideal_node_bag_with_topic_input(tmp_path):
 def test_flood_loss_is_accounted_for(tmp_path):
     """Item 10 under real loss: a 5 kHz-stamped flood (published as fast as this process can,
     regular synthetic stamps) into the best-effort depth-5 subscription. Whatever DDS or the
-    queue loses shows in the counters: received + counted lost = sent, except a loss after the
-    last received message (not knowable; a few at most at the tail); beyond ~90 % loss the
-    count is a lower bound."""
+    queue loses shows in the counters: received + counted lost = index of the last received
+    message + 1 (the node reports its stamp; a loss after it is not knowable); beyond ~90 %
+    loss the count is a lower bound."""
     with RunningNode(tmp_path, {"publish_rate": 200.0}, topics=("diagnostics",),
                      wait_key="diagnostics") as run:
         probe = run.probe
@@ -445,9 +445,16 @@ def test_flood_loss_is_accounted_for(tmp_path):
         print(f"flood: sent {sent}, received {received} ({100 * (1 - received / sent):.1f} % "
               f"lost), counted from stamps {lost}, DDS message_lost "
               f"{kv['input lost (DDS message_lost)']}, stamp gaps {kv['input stamp gaps']}")
-        actual = sent - received
+        # every message up to the last one received is either received or counted lost: the
+        # stamps are synthetic and regular, so the count is exact there (below ~90 % loss);
+        # what is lost after it (UDP drops of the flood's tail on a loaded machine) is not
+        # knowable from stamps and is not asserted on
+        last_index = (int(kv["last input stamp [ns]"]) - base) // 200_000
+        assert 0 <= last_index < sent
+        actual = last_index + 1 - received
+        print(f"last received index {last_index}, tail not knowable {sent - 1 - last_index}")
         if actual < 0.9 * sent:                        # up to ~90 % loss: counted exactly
-            assert 0 <= actual - lost <= 50, (sent, received, lost)
+            assert actual == lost, (sent, received, last_index, lost)
         else:                                          # beyond: a lower bound (README)
-            assert 0.4 * actual <= lost <= actual, (sent, received, lost)
+            assert 0.4 * actual <= lost <= actual, (sent, received, last_index, lost)
         assert int(kv["input stamps out of order"]) == 0

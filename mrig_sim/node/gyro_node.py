@@ -508,6 +508,8 @@ class GyroNode(TickDriver, RateSubscription, ParameterRules, Node):
             ("input lost (DDS message_lost)", loss.middleware_lost),
             ("input stamps out of order", loss.out_of_order),
             ("input unstamped", loss.unstamped),
+            ("last input stamp [ns]", loss.last_stamp_ns if loss.last_stamp_ns is not None
+             else "never"),
             ("input ignored after a type change", self._stale_inputs),
             ("input timeout", bool(timed_out)),
             ("last input age [s]", float(t - last_in) if last_in is not None else "never"),

@@ -7,9 +7,10 @@ message takes effect at its arrival time (not at the next timer tick), and after
 Non-finite values and ``|z| > max_rate`` are dropped and counted.
 
 :class:`InputLossMonitor` estimates what can be known about rate messages that never arrived:
-gaps in the header stamps of a regularly published input (the period: each recent interval
-divided by its multiple of the 5th-percentile one, the median of that -- robust to a loss up
-to ~95 % and to an interval jitter up to ~+-20 %; an interval above 1.5 periods counts ``round(interval / period) - 1`` lost messages),
+gaps in the header stamps of a regularly published input (the period: the largest fraction
+1/k of the 5th-percentile interval that the recent intervals are multiples of, refined by
+least squares -- robust to a loss up to ~95 % and to an interval jitter up to
+~+-20 %; an interval above 1.5 periods counts ``round(interval / period) - 1`` lost messages),
 stamps that go back or repeat, and the middleware's own count (the subscription's ``message_lost`` QoS event, which
 Fast DDS raises for gaps in a best-effort writer's sequence numbers). What cannot be known: a
 loss at an irregular or bursty publisher (or one with more interval jitter), beyond ~95 %
@@ -29,6 +30,8 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+
+import numpy as np
 
 NS = 1_000_000_000
 
@@ -149,14 +152,37 @@ class InputLossMonitor:
         self._since_refresh = 0
         self._base = self.middleware_lost
 
+    #: candidate periods: the 5th-percentile interval divided by 1 .. this
+    MAX_DIVISOR = 12
+    #: the largest candidate whose misfit is within this of the best one wins
+    FIT_MARGIN = 0.05
+
     def _estimate_period(self) -> float:
-        """The publisher's period [ns]: the 5th percentile of the recent intervals fixes how
-        many periods each interval spans (robust to a loss up to ~95 % and to an interval
-        jitter up to ~+-20 %), the median of interval / multiple averages the jitter out."""
-        ordered = sorted(self._intervals)
-        shortest = ordered[len(ordered) // 20]       # 5th percentile: one jittered period
-        per = sorted(i / max(1, round(i / shortest)) for i in ordered)
-        return per[len(per) // 2]
+        """The publisher's period [ns] (numpy, ~50 us per refresh at WINDOW = 256).
+
+        Candidates are the 5th-percentile interval / k, k = 1 .. MAX_DIVISOR: k > 1 matters
+        when the loss leaves no two consecutive messages (a 5 kHz flood read at ~700 Hz left
+        intervals of 4..9 periods; taking the shortest as the period counted 3 % too few).
+        Each candidate is refined by least squares, interval ~ period * multiple, first over
+        the intervals of at most 3 multiples (where rounding is safe under a +-20 % jitter),
+        then over all. Its misfit is the median distance of interval / period to an integer;
+        the largest period whose misfit is within FIT_MARGIN of the best wins (a period / 2
+        fits as well as the period itself). Robust to a loss up to ~95 % and an interval
+        jitter up to ~+-20 %; when every interval is a multiple of m periods the stamps cannot
+        tell the period from m periods, and the count is a lower bound."""
+        intervals = np.asarray(self._intervals, dtype=float)
+        shortest = np.sort(intervals)[len(intervals) // 20]
+        trial = shortest / np.arange(1, self.MAX_DIVISOR + 1)[:, None]        # (K, 1)
+        for limit in (3.0, np.inf):
+            multiple = np.maximum(1.0, np.round(intervals / trial))          # (K, N)
+            use = multiple <= limit
+            counted = (multiple * use).sum(axis=1, keepdims=True)
+            trial = np.where(counted > 0, (intervals * use).sum(axis=1, keepdims=True)
+                             / np.maximum(counted, 1.0), trial)
+        ratio = intervals / trial
+        misfit = np.median(np.abs(ratio - np.round(ratio)), axis=1)
+        k = int(np.flatnonzero(misfit <= misfit.min() + self.FIT_MARGIN)[0])
+        return float(trial[k, 0])
 
     def _count(self, interval: int) -> None:
         if interval > self.GAP_FACTOR * self._period:
@@ -191,6 +217,11 @@ class InputLossMonitor:
             self._period = self._estimate_period()
             self._since_refresh = 0
         self._count(step)
+
+    @property
+    def last_stamp_ns(self) -> int | None:
+        """The newest in-order header stamp seen on the current subscription [ns], or None."""
+        return self._last_ns
 
     def on_message_lost(self, total_count: int) -> None:
         """The subscription's ``message_lost`` event (``total_count`` since it was created)."""
