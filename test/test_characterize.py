@@ -87,17 +87,20 @@ def _model(extra=()):
 def test_realistic_preset_rows_against_the_whole_angle_closed_forms(realistic):
     rep, elapsed = realistic
     assert elapsed < 300.0                    # documented: about a minute here
-    assert rep["law"] == "whole_angle (Lynch)"
+    assert rep["law"] == "whole_angle (Lynch + gap)"
     _, model = _model()
     c = model.coefficients
-    # predicted columns are the closed-loop ones, computed here independently from the
-    # coefficients: Lynch's F = omega delta / (4 Q) on eta_eff (not the open-loop reduction)
+    # predicted columns are the closed-loop law on eta_eff, rebuilt here from its two terms:
+    # Lynch's F = omega delta / (4 Q) at n phi_d and the gap's (17.8), in vector sum
+    from mrig_sim.dynamics.control_design import adler_sum, gap_drift
+
     lynch = c.omega * 1e-5 / (4.0 * float(model.config.quality_factor))
+    f, angle = adler_sum((lynch, 3 * 0.9 % math.pi), gap_drift(model))
     eta = abs(model.readout_eta)
-    assert rep["lock-in"]["closed_form_rad_s"] == pytest.approx(lynch / eta, rel=1e-9)
+    assert rep["lock-in"]["closed_form_rad_s"] == pytest.approx(f / eta, rel=1e-9)
     ba = rep["bias vs angle"]
-    assert ba["closed_form_2theta_deg_h"] == pytest.approx(lynch / eta * 206264.806, rel=1e-6)
-    assert ba["closed_form_drift_angle_rad"] == pytest.approx(3 * 0.9 % math.pi, abs=1e-12)
+    assert ba["closed_form_2theta_deg_h"] == pytest.approx(f / eta * 206264.806, rel=1e-6)
+    assert ba["closed_form_drift_angle_rad"] == pytest.approx(angle, abs=1e-12)
     a = rep["allan"]
     # whole_angle_arw at the set-point 0.44465 (model.md 17.7: 4.5535e-6 at the open-loop
     # 0.4493, inversely proportional to r_set): 4.601e-6 rad/s^0.5 = 0.01582 deg/sqrt(h)
@@ -108,10 +111,10 @@ def test_realistic_preset_rows_against_the_whole_angle_closed_forms(realistic):
     assert a["predicted_bias_instability_deg_h"] == 0.0      # datasheet terms off here
     assert a["bias_sigma_deg_h"] < 0.5                        # 60-s bias: +-0.13 deg/h
     sf = rep["scale factor"]
-    # closed form: Adler's mean rate over whole periods / eta_eff = 1 - 4e-9 (F^2 term).
+    # closed form: Adler's mean rate over whole periods / eta_eff = 1 - 4e-8 (F^2 term).
     # Measured 1 + 4.5e-5, 14 ppm FS: the loops' residual, not in the first-order law
     # (model.md 15.1); these bounds are 2x the measured values, so a regression shows
-    assert sf["closed_form_scale_factor"] == pytest.approx(1.0, abs=1e-8)
+    assert sf["closed_form_scale_factor"] == pytest.approx(1.0, abs=1e-7)
     assert abs(sf["scale_factor"] - sf["closed_form_scale_factor"]) < 1e-4
     assert sf["nonlinearity_ppm_fs"] < 30.0
     to = rep["turn-on"]
@@ -120,62 +123,34 @@ def test_realistic_preset_rows_against_the_whole_angle_closed_forms(realistic):
     assert rep["step"]["delay_to_90_percent_s"] == pytest.approx(1e-3, rel=1e-6)
 
 
-def _closed_loop_reduction(model, samples=16):
-    """(F, theta*) of the first-order phase reduction of ``model``'s defects on the closed
-    loop (left null vector of the 8x8 slow-flow + loop Jacobian at the ideal operating point,
-    normalised on the pattern rotation), an independent check of the gap term's size."""
-    import numpy as np
-
-    from mrig_sim.dynamics.analytic import rotate_state
-    from mrig_sim.dynamics.control_design import closed_loop_jacobian
-
-    law, ideal = model.control, model.ideal_flow
-    vals, left = np.linalg.eig(closed_loop_jacobian(ideal, law).T)
-    w = left[:, int(np.argmin(np.abs(vals)))].real
-    a, m, b, n = law.operating_point
-    w = w[:4] / float(w[:4] @ np.array([-b, -n, a, m]))
-    ang = np.linspace(0.0, math.pi, samples, endpoint=False)
-    x0 = np.array(law.operating_point)
-    f = np.array([rotate_state(w, t) @ (model.flow.rhs(rotate_state(x0, t), 0.0)
-                                        - ideal.rhs(rotate_state(x0, t), 0.0)) for t in ang])
-    cc, ss = 2 * np.mean(f * np.cos(2 * ang)), 2 * np.mean(f * np.sin(2 * ang))
-    return math.hypot(cc, ss), 0.5 * math.atan2(-cc, ss) % math.pi
-
-
-def test_realistic_drift_law_is_lynch_plus_the_gap_defect(realistic):
-    """The measured static drift law of the preset is Lynch's plus a gap-defect term the
-    whole_angle law leaves out: without the gap defect the measured law is Lynch's within
-    1 % (per-angle slope noise ~2e-6 of 1e-3 rad/s; measured 4e-4); with it, the vector sum
-    of Lynch and the gap's closed-loop phase reduction within 5 % (measured 1.2 %)."""
-    import cmath
-
+def test_realistic_drift_law_without_the_gap_is_lynchs(realistic):
+    """Without the gap defect the measured law of the preset (GyroCore, noise on) is Lynch's
+    within 1 % (per-angle slope noise ~2e-6 of 1e-3 rad/s; measured 4e-4): the balanced
+    density and stiffness splits and the trims leave no drift under the loops (17.8)."""
     from mrig_sim.analysis import characterize as ch
 
     params, model = _model(["defects.gap_amplitude=0"])
     pred, _ = ch.prediction(params)
     no_gap = ch.bias_vs_angle(params, pred, ch.SETTLE)
-    eta = abs(model.readout_eta)
     assert no_gap["method"] == "placed angles at rest"
     assert no_gap["harmonic_2theta_deg_h"] == pytest.approx(
         no_gap["closed_form_2theta_deg_h"], rel=0.01)
     assert no_gap["drift_angle_rad"] == pytest.approx(no_gap["closed_form_drift_angle_rad"],
                                                       abs=0.01)
-    gap_f, gap_angle = _closed_loop_reduction(_model(
-        ["defects.density_amplitude=0", "defects.stiffness_amplitude=0",
-         "defects.damping_mismatch=0", "excitation.trim_voltages=[0.0, 0.0, 0.0, 0.0]"])[1])
-    total = pred.drift_amplitude * cmath.exp(2j * pred.drift_angle) + gap_f * cmath.exp(
-        2j * gap_angle)
-    ba = realistic[0]["bias vs angle"]
-    assert ba["harmonic_2theta_deg_h"] == pytest.approx(abs(total) / eta * ch.DEG_H, rel=0.05)
-    assert ba["drift_angle_rad"] == pytest.approx(cmath.phase(total) / 2 % math.pi, abs=0.02)
 
 
-@pytest.mark.xfail(strict=True, reason="open: the whole_angle law (Lynch only) misses the gap "
-                   "defect's drift under the loops, measured 4.0x Lynch (docs/model.md 15.1); "
-                   "this fails loudly (XPASS) once the law includes it")
 def test_realistic_bias_and_lock_in_agree_with_the_whole_angle_law(realistic):
+    """Measured (GyroCore, every noise source) against Lynch + gap (17.8).  Budget of the
+    1 % tolerances: the law's first-order residual in the 2 theta harmonic on this preset
+    0.3 % (the slow flow, test_gap_drift), the fitted 4 theta harmonic and mean 0.2 % of F in
+    max|drift|, the placed-angle slope noise ~2e-6 of 4.1e-3 rad/s.  The static bias, a 60-s
+    slope along the Adler trajectory from theta* + pi/4, also sees the preset's 6 theta and
+    8 theta drift harmonics (0.9 % and 0.6 % of F: second-order cross terms of the gap with
+    the balanced split, not in the law; the deterministic slow flow gives the same +1.9 %),
+    hence 3 %; its noise is +-0.13 of 1550 deg/h."""
     rep = realistic[0]
     ba, li, a = rep["bias vs angle"], rep["lock-in"], rep["allan"]
-    assert ba["harmonic_2theta_deg_h"] == pytest.approx(ba["closed_form_2theta_deg_h"], rel=0.1)
-    assert li["measured_rad_s"] == pytest.approx(li["closed_form_rad_s"], rel=0.1)
-    assert a["bias_deg_h"] == pytest.approx(a["predicted_bias_deg_h"], rel=0.1)
+    assert ba["harmonic_2theta_deg_h"] == pytest.approx(ba["closed_form_2theta_deg_h"], rel=0.01)
+    assert ba["drift_angle_rad"] == pytest.approx(ba["closed_form_drift_angle_rad"], abs=0.01)
+    assert li["measured_rad_s"] == pytest.approx(li["closed_form_rad_s"], rel=0.01)
+    assert a["bias_deg_h"] == pytest.approx(a["predicted_bias_deg_h"], rel=0.03)

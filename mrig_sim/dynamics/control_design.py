@@ -6,6 +6,7 @@ fields), never read from a simulated state.
 
 from __future__ import annotations
 
+import cmath
 import math
 
 import numpy as np
@@ -115,14 +116,77 @@ def critical_gain(flow: SlowFlow, law: ControlLaw, loop: str, upper: float = 1e6
 
 
 def whole_angle_prediction(model) -> PrecessionPrediction:
-    """First-order drift law under whole-angle control (docs/model.md 17.5): the quadrature
-    loop removes the split-induced drift, the damping mismatch's stays (Lynch):
-    theta' = eta Omega + F sin 2 (theta - n phi_d), F = omega delta / (4 Q)."""
+    """First-order drift law under whole-angle control (docs/model.md 17.5, 17.8): the
+    quadrature loop removes the static split's drift, the damping mismatch's (Lynch) and the
+    gap harmonic's pumped anisotropy (:func:`gap_drift`) stay, in vector sum:
+    theta' = eta_eff Omega + F sin 2 (theta - theta*), Lynch's F = omega delta / (4 Q) at
+    theta* = n phi_d; eta_eff = the readout's eta (1 + c) (section 7)."""
     c = model.coefficients
     f = c.omega * c.damping_mismatch * float(np.mean(c.damping)) / 4.0
     angle = (c.mode_number * c.damping_angle) % math.pi
-    return PrecessionPrediction(c.eta, float(f), float(angle), float(model.control.setpoint),
-                                math.nan)
+    total = adler_sum((float(f), float(angle)), gap_drift(model))
+    return PrecessionPrediction(model.readout_eta, total[0], total[1],
+                                float(model.control.setpoint), math.nan,
+                                model.scale_factor_correction)
+
+
+def adler_sum(*terms: tuple[float, float]) -> tuple[float, float]:
+    """(F [rad/s] >= 0, theta* [rad] in [0, pi)) of sum_j F_j sin 2 (theta - theta*_j): the
+    first harmonics add as F e^{-2 i theta*} (docs/model.md 17.8)."""
+    z = sum(f * cmath.exp(-2j * t) for f, t in terms)
+    if z == 0:
+        return 0.0, 0.0
+    return float(abs(z)), float((-0.5 * cmath.phase(z)) % math.pi)
+
+
+#: fast-phase points of the gap term's Fourier mean (the integrand's harmonics decay like
+#: those of the exact force, section 3.3.1: 1e-12 at r = 0.5 with 48; 256 for margin)
+GAP_PSI_POINTS = 256
+
+
+def gap_shape(s2: np.ndarray, exact: bool) -> np.ndarray:
+    """h(s^2) of the gap's co-energy Phi_g = -g Q2(q) h(|q|^2) (docs/model.md 3.3.1):
+    (2R + 1) / (R^3 (1 + R)^2), R = sqrt(1 - s^2) (exact), or its quartic truncation
+    3/4 + (5/4) s^2."""
+    if not exact:
+        return 0.75 + 1.25 * s2
+    r = np.sqrt(1.0 - s2)
+    return (2.0 * r + 1.0) / (r ** 3 * (1.0 + r) ** 2)
+
+
+def gap_drift(model) -> tuple[float, float]:
+    """(F_g [rad/s] >= 0, theta_g [rad, modal, in [0, pi)]) of the gap harmonic's drift under
+    the loops (docs/model.md 17.8), predicted from the parameters.
+
+    On the controlled standing wave p = r_set cos(psi - beta) along theta (q = 0, the ideal
+    operating point of the law) only the velocity-like part of the force across the pattern
+    turns it; the gap's co-energy gives that force e V^2(psi) 2 g p h(p^2) sin(2 theta + phi_g),
+    so theta' = F sin(2 theta + phi_g) with
+
+        F = -(omega e g / nu) < V_eff^2(u + beta) sin 2u h(r_set^2 cos^2 u) >_u,
+
+    V_eff^2 = V^2(psi) + u_A* (V^2(psi) - P0) (the pump loop scales the pumped part; its
+    actuator field is quartic, 17.1).  First order in the defects (cross terms with the other
+    defects and the trims dropped; measured residual 0.2 % on config/realistic.yaml)."""
+    system, law = model.system, model.control
+    gc, gs = system.gap
+    g = math.hypot(gc, gs)
+    if g == 0.0:
+        return 0.0, 0.0
+    a, m = float(law.operating_point[0]), float(law.operating_point[1])
+    beta, r = math.atan2(m, a), float(law.setpoint)
+    u = 2.0 * math.pi * np.arange(GAP_PSI_POINTS) / GAP_PSI_POINTS
+    v2 = np.asarray(system.voltage_squared_at(u + beta))
+    s2 = r * r * np.cos(u) ** 2
+    pumped = v2 - system.voltage_squared[0]
+    mean = float(np.mean(np.sin(2.0 * u) * (v2 * gap_shape(s2, system.exact)
+                                             + law.operating_pump * pumped
+                                             * gap_shape(s2, False))))
+    amp = -system.omega * system.electrostatic * g * mean / system.nu
+    angle = -0.5 * math.atan2(gs, gc)            # sin(2 theta + phi_g) = sin 2(theta - angle)
+    if amp < 0.0:
+        amp, angle = -amp, angle + 0.5 * math.pi
+    return float(amp), float(angle % math.pi)
 
 
 def whole_angle_arw(model, diffusion: np.ndarray) -> dict[str, float]:
