@@ -91,7 +91,7 @@ def test_realistic_preset_rows_against_the_whole_angle_closed_forms(realistic):
     _, model = _model()
     c = model.coefficients
     # predicted columns are the closed-loop law on eta_eff, rebuilt here from its two terms:
-    # Lynch's F = omega delta / (4 Q) at n phi_d and the gap's (17.8), in vector sum
+    # Lynch's F = omega delta / (4 Q) at n phi_d and the gap's (17.9), in vector sum
     from mrig_sim.dynamics.control_design import adler_sum, gap_drift
 
     lynch = c.omega * 1e-5 / (4.0 * float(model.config.quality_factor))
@@ -126,7 +126,7 @@ def test_realistic_preset_rows_against_the_whole_angle_closed_forms(realistic):
 def test_realistic_drift_law_without_the_gap_is_lynchs(realistic):
     """Without the gap defect the measured law of the preset (GyroCore, noise on) is Lynch's
     within 1 % (per-angle slope noise ~2e-6 of 1e-3 rad/s; measured 4e-4): the balanced
-    density and stiffness splits and the trims leave no drift under the loops (17.8)."""
+    density and stiffness splits and the trims leave no drift under the loops (17.9)."""
     from mrig_sim.analysis import characterize as ch
 
     params, model = _model(["defects.gap_amplitude=0"])
@@ -140,7 +140,7 @@ def test_realistic_drift_law_without_the_gap_is_lynchs(realistic):
 
 
 def test_realistic_bias_and_lock_in_agree_with_the_whole_angle_law(realistic):
-    """Measured (GyroCore, every noise source) against Lynch + gap (17.8).  Budget of the
+    """Measured (GyroCore, every noise source) against Lynch + gap (17.9).  Budget of the
     1 % tolerances: the law's first-order residual in the 2 theta harmonic on this preset
     0.3 % (the slow flow, test_gap_drift), the fitted 4 theta harmonic and mean 0.2 % of F in
     max|drift|, the placed-angle slope noise ~2e-6 of 4.1e-3 rad/s.  The static bias, a 60-s

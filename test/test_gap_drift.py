@@ -1,4 +1,4 @@
-"""The gap harmonic's drift under whole-angle control (docs/model.md 17.8): the closed form
+"""The gap harmonic's drift under whole-angle control (docs/model.md 17.9): the closed form
 ``control_design.gap_drift`` against the slow flow integrated under the loops (an independent
 computation: the averaged exact-electrostatics flow plus the loop states, RK4), over gap
 amplitudes, angles and set-points; a density split alone leaves no drift under the loops."""
@@ -80,7 +80,7 @@ def test_gap_drift_matches_the_slow_flow_under_the_loops(extra):
 
 def test_gap_drift_in_the_small_amplitude_limit_is_lynchs_with_three_g():
     """r_set -> 0: h -> 3/4 and the energy balance of the pumped cycle make the gap's pumped
-    anisotropy an anisotropic negative damping of mismatch 3 g (17.8):
+    anisotropy an anisotropic negative damping of mismatch 3 g (17.9):
     F_g -> 3 omega g / (4 Q) at theta_g = -phi_g / 2 (modal)."""
     model = _model(GAP_ALONE + ["control.amplitude_setpoint=0.02"])
     c = model.coefficients
@@ -93,7 +93,7 @@ def test_gap_drift_in_the_small_amplitude_limit_is_lynchs_with_three_g():
 
 def test_density_split_alone_leaves_no_drift_under_the_loops():
     """delta_rho = 8e-5 (a 135 Hz split, no trims): M^-1 times the isotropic force of the
-    cycle is position-like on the resonant harmonic, so the loops leave no drift (17.8);
+    cycle is position-like on the resonant harmonic, so the loops leave no drift (17.9);
     the law predicts 0, the simulated drift stays below 1e-6 rad/s (measured 6e-8, second
     order in the split) against the preset gap's 3.2e-3."""
     model = _model(["defects.gap_amplitude=0", "defects.stiffness_amplitude=0",

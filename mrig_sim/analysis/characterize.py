@@ -83,7 +83,7 @@ def prediction(params: ParameterSet) -> tuple[PrecessionPrediction | None, str]:
     Open loop: Adler's equation from the phase reduction of every defect and the trims
     (docs/model.md 7.2); ``control.mode: whole_angle``: the first-order closed-loop law,
     Lynch's damping drift omega delta / (4 Q) plus the gap harmonic's pumped anisotropy in
-    vector sum (17.5, 17.8).  ``eta`` is the readout's eta_eff = eta (1 + c) in both
+    vector sum (17.5, 17.9).  ``eta`` is the readout's eta_eff = eta (1 + c) in both
     (section 7)."""
     model = GyroModel.from_parameters(params)
     pred = model.precession_prediction

@@ -116,7 +116,7 @@ def critical_gain(flow: SlowFlow, law: ControlLaw, loop: str, upper: float = 1e6
 
 
 def whole_angle_prediction(model) -> PrecessionPrediction:
-    """First-order drift law under whole-angle control (docs/model.md 17.5, 17.8): the
+    """First-order drift law under whole-angle control (docs/model.md 17.5, 17.9): the
     quadrature loop removes the static split's drift, the damping mismatch's (Lynch) and the
     gap harmonic's pumped anisotropy (:func:`gap_drift`) stay, in vector sum:
     theta' = eta_eff Omega + F sin 2 (theta - theta*), Lynch's F = omega delta / (4 Q) at
@@ -132,7 +132,7 @@ def whole_angle_prediction(model) -> PrecessionPrediction:
 
 def adler_sum(*terms: tuple[float, float]) -> tuple[float, float]:
     """(F [rad/s] >= 0, theta* [rad] in [0, pi)) of sum_j F_j sin 2 (theta - theta*_j): the
-    first harmonics add as F e^{-2 i theta*} (docs/model.md 17.8)."""
+    first harmonics add as F e^{-2 i theta*} (docs/model.md 17.9)."""
     z = sum(f * cmath.exp(-2j * t) for f, t in terms)
     if z == 0:
         return 0.0, 0.0
@@ -156,7 +156,7 @@ def gap_shape(s2: np.ndarray, exact: bool) -> np.ndarray:
 
 def gap_drift(model) -> tuple[float, float]:
     """(F_g [rad/s] >= 0, theta_g [rad, modal, in [0, pi)]) of the gap harmonic's drift under
-    the loops (docs/model.md 17.8), predicted from the parameters.
+    the loops (docs/model.md 17.9), predicted from the parameters.
 
     On the controlled standing wave p = r_set cos(psi - beta) along theta (q = 0, the ideal
     operating point of the law) only the velocity-like part of the force across the pattern

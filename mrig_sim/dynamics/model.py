@@ -107,8 +107,8 @@ class GyroModel:
     @cached_property
     def precession_prediction(self) -> PrecessionPrediction:
         """Adler reduction of the defects on the pumped limit cycle (analytic, ~5 ms); under
-        whole_angle control the first-order closed-loop law (Lynch's damping drift only,
-        docs/model.md 17.5)."""
+        whole_angle control the first-order closed-loop law (Lynch's damping drift plus the gap
+        harmonic's, docs/model.md 17.5 and 17.9)."""
         if self.control is not None:
             from .control_design import whole_angle_prediction  # noqa: PLC0415
 
