@@ -175,16 +175,22 @@ def short_record_arw(tau: np.ndarray, adev: np.ndarray) -> float:
     return float(math.sqrt(coef[1]))
 
 
-def measure(params: Mapping[str, object], protocol: Protocol, metrics: tuple[str, ...],
-            basis: ReducedBasis) -> Measurement:
-    """Every requested numeric metric of one run (``params``: a validated ParameterSet)."""
-    m = Measurement({})
-    model = GyroModel.from_parameters(params, basis=basis)
+def analytic_metrics(params: Mapping[str, object], model: GyroModel, metrics: tuple[str, ...],
+                     m: Measurement) -> None:
+    """``split_hz`` [Hz] and ``lock_in_rate_rad_s`` [rad/s] (when requested) into ``m``."""
     if "split_hz" in metrics:
         f1, f2 = model.coefficients.linear_frequencies()
         m.values["split_hz"] = abs(f2 - f1) / (2.0 * math.pi)
     if "lock_in_rate_rad_s" in metrics:
         m.values["lock_in_rate_rad_s"] = lock_in_rate(params, model)
+
+
+def measure(params: Mapping[str, object], protocol: Protocol, metrics: tuple[str, ...],
+            basis: ReducedBasis) -> Measurement:
+    """Every requested numeric metric of one run (``params``: a validated ParameterSet)."""
+    m = Measurement({})
+    model = GyroModel.from_parameters(params, basis=basis)
+    analytic_metrics(params, model, metrics, m)
     if "drift_deg_h" in metrics or "scale_factor_error_ppm" in metrics:
         drift, sf = _drift_and_scale_factor(params, protocol, model.basis, m)
         m.values["drift_deg_h"], m.values["scale_factor_error_ppm"] = drift, sf
