@@ -328,21 +328,33 @@ def test_sweep_runner_imports_no_rclpy():
     assert out == "False"
 
 
-def test_a_run_that_raises_is_an_error_row(monkeypatch):
+@pytest.mark.parametrize("where", ["per_run", "analytic", "stepping"])
+def test_a_run_that_raises_is_an_error_row(monkeypatch, where):
     """Fault injection: an exception inside one run's measurement becomes status 'error'
-    with a one-line message; the other runs of the chunk are unaffected."""
-    from mrig_sim.sweep import runner
+    with a one-line message; the other runs of the chunk are unaffected.  ``per_run``: in
+    the reference path's measure(); ``analytic``: in the chunk runner's per-run metrics;
+    ``stepping``: inside the chunk's shared compiled call (traced back to its run)."""
+    from mrig_sim.sweep import chunk, runner
 
-    real = runner.measure
-    spec = parse_spec(_with(metrics=["split_hz", "status"], limits={}))
+    metrics = ["split_hz", "drift_deg_h", "status"] if where == "stepping" else [
+        "split_hz", "status"]
+    spec = parse_spec(_with(metrics=metrics, limits={},
+                            protocol={"duration": 0.05, "output_rate": 200}))
+    bad = sample_run(spec.seed, 1, spec.vary)[1]
 
-    def flaky(params, *args):
-        if params["seed"] == sample_run(spec.seed, 1, spec.vary)[1]:
-            raise RuntimeError("injected\nfailure")
-        return real(params, *args)
+    def raising(real):
+        def flaky(*args):
+            seeds = [int(p["seed"]) for p in (args[0] if where == "stepping" else [args[0]])]
+            if bad in seeds:
+                raise RuntimeError("injected\nfailure")
+            return real(*args)
+        return flaky
 
-    monkeypatch.setattr(runner, "measure", flaky)
-    rows = run_chunk(spec, 0, 3).to_pylist()
+    target = {"per_run": (runner, "measure"), "analytic": (chunk, "analytic_metrics"),
+              "stepping": (chunk, "step_chunk")}[where]
+    monkeypatch.setattr(*target, raising(getattr(*target)))
+    run = runner.run_chunk_per_run if where == "per_run" else runner.run_chunk
+    rows = run(spec, 0, 3).to_pylist()
     assert [r["status"] for r in rows] == ["ok", "error", "ok"]
     assert rows[1]["message"].startswith("RuntimeError: injected failure (at ")
     assert "\n" not in rows[1]["message"] and rows[1]["pass"] is False

@@ -85,12 +85,13 @@ def static_principal_axis(coeffs: ModalCoefficients) -> float:
 
 
 def newton(residual: Callable[[np.ndarray], np.ndarray], scale: float,
-           u0: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, int]:
+           u0: np.ndarray | None = None,
+           rtol: float = NEWTON_RTOL) -> tuple[np.ndarray, np.ndarray, int]:
     """Solve residual(u) = 0 in 2 unknowns: Newton with a central-difference Jacobian (step
     TRIM_STEP), reused while it contracts by 10x per step (chord), rebuilt otherwise.
 
-    Returns (u, residual(u), evaluations).  Stops at |r| <= NEWTON_RTOL * scale or when a
-    step no longer reduces |r|.
+    Returns (u, residual(u), evaluations).  Stops at |r| <= rtol * scale (default
+    NEWTON_RTOL) or when a step no longer reduces |r|.
     """
     u = np.zeros(2) if u0 is None else np.array(u0, dtype=float)
     r = residual(u)
@@ -98,7 +99,7 @@ def newton(residual: Callable[[np.ndarray], np.ndarray], scale: float,
     jac = None
     fresh = False
     for _ in range(NEWTON_MAX_ITER):
-        if np.linalg.norm(r) <= NEWTON_RTOL * scale:
+        if np.linalg.norm(r) <= rtol * scale:
             break
         fresh = jac is None
         if jac is None:

@@ -174,6 +174,14 @@ def predict_precession(basis: ReducedBasis, coeffs: ModalCoefficients,
         w0 = None if steady is None else left_null_vector(ideal, steady)
     if steady is None or w0 is None:
         return PrecessionPrediction(coeffs.eta, math.nan, math.nan, math.nan, math.nan)
+    return reduce_on_cycle(coeffs, ideal, actual, steady, w0)
+
+
+def reduce_on_cycle(coeffs: ModalCoefficients, ideal: SlowFlow, actual: SlowFlow,
+                    steady: np.ndarray, w0: np.ndarray) -> PrecessionPrediction:
+    """The phase reduction of :func:`predict_precession` on a given pumped standing wave
+    ``steady`` of the ideal flow and its left null vector ``w0`` (callers that track the cycle
+    themselves, e.g. the sweep's balancing Newton, skip the root search)."""
     correction = scale_factor_correction(ideal, steady, w0)
     angles = np.pi * np.arange(DRIFT_SAMPLES) / DRIFT_SAMPLES
     drift = np.array([float(rotate_state(w0, th) @ (actual.rhs(rotate_state(steady, th), 0.0)
