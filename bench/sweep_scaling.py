@@ -3,11 +3,13 @@ the scheduler overhead at the default chunk size.  Run it in the loopback-only n
 
     tools/netns_run.sh .venv/bin/python bench/sweep_scaling.py [--quick]
 
-Two workloads: ``full`` (the issue's protocol: constant 1 rad/s for 2 s simulated, all
-metrics: two simulate() runs + a 1 s static ARW segment + the analytic split and lock-in)
-and ``analytic`` (split and lock-in only: no time stepping, ~10 ms per run, where the
-per-task cost of the scheduler shows).  For each: the per-run cost in this process without
-Dask, then a LocalCluster (127.0.0.1, single-threaded worker processes) per worker count,
+Three workloads: ``stepped`` (the issue's protocol, constant 1 rad/s for 2 s simulated, and
+the metrics split, lock-in, drift and scale factor: the run and its mirror image stepped in
+the chunk's compiled call), ``full`` (the same plus a 1 s static ARW segment, which runs
+through the Python GyroCore per run) and ``analytic`` (split and lock-in only: no time
+stepping, where the per-task cost of the scheduler shows).  For each: the per-run cost in
+this process without Dask (for ``stepped`` also on the per-run reference path, and the share
+of the compiled call with its RK4 sub-step cost), then a LocalCluster (127.0.0.1, single-threaded worker processes) per worker count,
 ``run_sweep`` per chunk size, and
 
     overhead = 1 - (sum of the runner's own time over the chunks) / (workers x wall)
@@ -34,10 +36,11 @@ import tempfile
 import time
 from pathlib import Path
 
+import numba
 from distributed import Client, LocalCluster, get_task_stream
 
 from mrig_sim.sweep.engine import run_sweep
-from mrig_sim.sweep.runner import run_chunk
+from mrig_sim.sweep.runner import run_chunk, run_chunk_per_run
 from mrig_sim.sweep.spec import DEFAULT_CHUNK_SIZE, parse_spec
 
 BASE = {
@@ -50,11 +53,13 @@ BASE = {
                  "output_rate": 200},
 }
 WORKLOADS = {
+    "stepped": {"metrics": ["split_hz", "lock_in_rate_rad_s", "drift_deg_h",
+                            "scale_factor_error_ppm", "status"]},
     "full": {"metrics": ["split_hz", "lock_in_rate_rad_s", "drift_deg_h",
                          "scale_factor_error_ppm", "arw_deg_rt_h", "status"]},
     "analytic": {"metrics": ["split_hz", "lock_in_rate_rad_s", "status"]},
 }
-#: the issue's target with the (future) compiled ensemble kernel
+#: the issue's target with the compiled ensemble kernel
 TARGET_RUNS_PER_S_PER_WORKER = 100.0
 
 
@@ -102,14 +107,20 @@ def balance_cost(runs: int) -> None:
     from mrig_sim.sweep.sampling import sample_run  # noqa: PLC0415
 
     cost = {}
-    for name, bal in (("unbalanced", False), ("balanced", True)):
+    for name, bal, mode in (("unbalanced", False, "open_loop"), ("balanced", True, "open_loop"),
+                            ("balanced whole_angle", True, "whole_angle")):
         tree = {**AS_FABRICATED, "runs": runs,
-                "protocol": {**AS_FABRICATED["protocol"], "balance": bal}}
+                "protocol": {**AS_FABRICATED["protocol"], "balance": bal,
+                             "control_mode": mode}}
         spec = parse_spec(tree)
         run_chunk(spec, 0, 1)                      # imports, numba, Ritz reduction cache
         t0 = time.perf_counter()
         run_chunk(spec, 0, runs)
         cost[name] = (time.perf_counter() - t0) / runs
+        if mode == "open_loop":
+            t0 = time.perf_counter()
+            run_chunk_per_run(spec, 0, runs // 2)
+            cost[f"{name} per-run path"] = (time.perf_counter() - t0) / (runs // 2)
     spec = parse_spec({**AS_FABRICATED, "runs": runs})
     params = [ParameterSet({**spec.base, **sample_run(spec.seed, i, spec.vary)[0]})
               for i in range(runs)]
@@ -125,12 +136,36 @@ def balance_cost(runs: int) -> None:
     print(f"balance-on per-run cost, {runs} as-fabricated disks in-process (load average "
           f"{os.getloadavg()[0]:.1f}):")
     for name, c in cost.items():
-        print(f"  {name:17s}: {c * 1e3:7.1f} ms per run")
+        print(f"  {name:31s}: {c * 1e3:7.1f} ms per run")
     print(f"  balancing adds {(cost['balanced'] - cost['unbalanced']) * 1e3:.0f} ms = "
           f"{cost['balanced'] / cost['unbalanced']:.2f}x the unbalanced run; the balance is "
           f"{100 * cost['balance alone'] / cost['balanced']:.0f} % of a balanced run; the "
           f"sweep's drift-only Newton takes {cost['balance alone'] / cost['mrig-sim balance']:.2f}x "
           f"the time of mrig-sim balance's two Newtons")
+
+
+def kernel_share(spec) -> None:
+    """The compiled call's share of a ``stepped`` run: 8 runs, + and mirrored profile."""
+    from mrig_sim.dynamics.model import GyroModel  # noqa: PLC0415
+    from mrig_sim.sensor.profiles import parse_profile  # noqa: PLC0415
+    from mrig_sim.sweep.ensemble import step_chunk  # noqa: PLC0415
+    from mrig_sim.sweep.metrics import mirrored  # noqa: PLC0415
+    from mrig_sim.sweep.runner import prepare  # noqa: PLC0415
+
+    preps = [prepare(spec, i) for i in range(8)]
+    models = [GyroModel.from_parameters(p.params, basis=p.basis) for p in preps]
+    profile = parse_profile(spec.protocol.rate_profile, spec.protocol.duration)
+    t0 = time.perf_counter()
+    substeps = 0
+    for prof in (profile, mirrored(profile)):
+        cs = step_chunk([p.params for p in preps], models, prof, spec.protocol.duration,
+                        spec.protocol.output_rate)
+        substeps += int(cs.substeps.sum())
+    wall = time.perf_counter() - t0
+    threads = numba.get_num_threads()
+    print(f"  stepped : compiled calls {wall / 8 * 1e3:.1f} ms per run (+ and mirrored, "
+          f"{substeps / 16:.0f} RK4 sub-steps per 2 s run, {wall * threads / substeps * 1e6:.2f} "
+          f"us per sub-step x {threads} numba threads)")
 
 
 def main() -> None:
@@ -142,8 +177,9 @@ def main() -> None:
     balance_cost(8 if args.quick else 24)
     if args.balance_only:
         return
-    runs = {"full": 16 if args.quick else 48, "analytic": 128 if args.quick else 384}
-    chunks = (1, 4, DEFAULT_CHUNK_SIZE)
+    runs = {"stepped": 32 if args.quick else 96, "full": 16 if args.quick else 48,
+            "analytic": 128 if args.quick else 384}
+    chunks = (1, DEFAULT_CHUNK_SIZE, 32)
     print(f"sweep_scaling: chunk sizes {chunks} (default {DEFAULT_CHUNK_SIZE}), workers 1, 2; "
           f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     per_run = {}
@@ -155,10 +191,17 @@ def main() -> None:
         per_run[name] = (time.perf_counter() - t0) / 8
         print(f"  {name:8s}: {per_run[name] * 1e3:8.1f} ms per run in-process, no Dask "
               f"({1 / per_run[name]:.1f} runs/s/core)")
-    gap = TARGET_RUNS_PER_S_PER_WORKER * per_run["full"]
+        if name == "stepped":
+            t0 = time.perf_counter()
+            run_chunk_per_run(spec, 0, 4)
+            ref = (time.perf_counter() - t0) / 4
+            print(f"  {name:8s}: {ref * 1e3:8.1f} ms per run on the per-run path (simulate per "
+                  f"run): the chunk runner is {ref / per_run[name]:.1f}x faster")
+            kernel_share(spec)
+    gap = TARGET_RUNS_PER_S_PER_WORKER * per_run["stepped"]
     print(f"  target >= {TARGET_RUNS_PER_S_PER_WORKER:g} runs of 2 s per wall-second per worker "
-          f"needs <= {1e3 / TARGET_RUNS_PER_S_PER_WORKER:g} ms per run: the batch API is "
-          f"{gap:.0f}x slower")
+          f"needs <= {1e3 / TARGET_RUNS_PER_S_PER_WORKER:g} ms per run: the chunk runner is "
+          f"{gap:.1f}x slower ({TARGET_RUNS_PER_S_PER_WORKER * per_run['full']:.1f}x with ARW)")
     rows = []
     for workers in (1, 2):
         t0 = time.perf_counter()

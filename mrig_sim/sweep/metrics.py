@@ -2,7 +2,8 @@
 
 * ``split_hz`` -- analytic: ``(f2 - f1)`` [Hz] of the linearised defect-split mode pair
   (:meth:`ModalCoefficients.linear_frequencies`, as ``mrig-sim modes``).
-* ``lock_in_rate_rad_s`` -- analytic: the base rate [rad/s] below which the pattern locks,
+* ``lock_in_rate_rad_s`` -- analytic: the base rate [rad/s] below which the pattern locks
+  (under whole_angle: the closed loop's first-order law, :func:`lock_in_rate`),
   ``max|F(theta)| / |eta|`` of the first-order phase reduction of the defects (and trims) on
   the pumped ideal-disk limit cycle (:func:`lock_in_rate`); NaN when the ideal disk has no
   stable pumped state at these voltages.
@@ -95,7 +96,15 @@ def lock_in_rate(params: Mapping[str, object], model: GyroModel) -> float:
 
     Trims of ~2 V move the mean V^2 enough for the phase root search to miss the pumped cycle
     (2 of 200 balanced as-fabricated disks); then the cycle of the untrimmed ideal disk is
-    refined onto the trimmed one (Gauss-Newton, as ``mrig-sim balance`` does)."""
+    refined onto the trimmed one (Gauss-Newton, as ``mrig-sim balance`` does).
+
+    Under ``control.mode: whole_angle`` it is the closed loop's first-order law instead
+    (:attr:`GyroModel.precession_prediction`, docs/model.md 17.5): the quadrature loop removes
+    the split's drift, the damping mismatch's ``omega delta / (4 Q)`` stays (Lynch); 0 for a
+    disk without damping mismatch.  The second-order residue is only in the simulated
+    metrics."""
+    if model.control is not None:
+        return float(model.precession_prediction.lock_in_rate)
     ideal = _ideal_flow(model)
     steady = pumped_standing_wave(ideal)
     if steady is None and any(params.get("excitation.trim_voltages") or ()):
