@@ -4,7 +4,7 @@
 # amplitudes with median 3.2e-5 and sigma 0.59 in ln (1e-5 .. 1e-4 is +-2 sigma), uniform
 # angles; Q = 68230 +- 3000; the paper's voltages (10 V + 4 V).  The four SPECs of the study
 # (fab_open, fab_balanced, fab_trim10mv, fab_whole_angle) share the seed, so run i is the same disk in each.
-runs: 1000
+runs: 500
 seed: 2027
 parameters: {excitation.dc_voltage: 10.0, excitation.ac_voltage: 4.0,
              noise.angle_random_walk: 2.9e-6}
