@@ -123,6 +123,10 @@ mrig_gyro:
       quadrature_gain: 800.0  # [1/s] [0, 100000]
       # -3 dB bandwidth of the loops' first-order demodulator low-pass (the loop delay)
       filter_bandwidth: 200.0  # [Hz] [1, 10000]
+      # whole_angle only: identify the damping mismatch from the amplitude loop's command u_A(theta) and cancel its drift with a pumped 2n-harmonic coupling (docs/model.md 17.8)
+      damping_compensation: false  # true or false
+      # adaptation rate gamma of the damping identification (LMS on u_A(theta); keep it well below 2|eta Omega|, docs/model.md 17.8)
+      identification_rate: 1.0  # [1/s] (0, 1000]
     integration:
       # largest internal RK4 step of the slow flow (a smaller one is used automatically when the linearised dynamics needs it)
       max_step: 2.5e-04  # [s] [1e-07, 0.01]

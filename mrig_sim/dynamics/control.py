@@ -17,10 +17,15 @@ quartic co-energy of docs/model.md 3.3/3.8) and averaged exactly over the fast p
 same machinery as the rest of the slow flow (:func:`actuator_fields`: linear 4x4 plus cubic
 4x20 per actuator).
 
-Loop states (extra state components) ``c = (r_f, q_f, u_A, u_Q)``: the demodulator's
-first-order low-pass of the major semi-axis r and of the quadrature q (bandwidth
-``control.filter_bandwidth``), and the two integrators (pure integral control, with
-conditional-integration anti-windup at the saturation limits).
+Loop states (extra state components) ``c = (r_f, q_f, u_A, u_Q, z_0, z_c, z_s)``: the
+demodulator's first-order low-pass of the major semi-axis r and of the quadrature q (bandwidth
+``control.filter_bandwidth``), the two integrators (pure integral control, with
+conditional-integration anti-windup at the saturation limits), and the damping identification
+(``control.damping_compensation``, docs/model.md 17.8): an LMS fit
+``u_req(theta) ~ z_0 + z_c cos 2 theta + z_s sin 2 theta`` of the pump command the amplitude
+loop needs, whose 2-theta part is the damping anisotropy; its drift is cancelled by a pumped
+2n-harmonic coupling (meander coefficients ``c_g + (e_c, e_s, -e_c, -e_s)``) placed at 45 deg
+(modal) to the pattern.  The identification states stay constant with compensation off.
 
 :func:`control_rhs` is the whole control law as one pure numba function of floats and one
 float array (the parallel numba stepper kernel can call it as it is); the pure-Python stepper
@@ -43,19 +48,31 @@ from .system import ModalSystem
 P_SETPOINT, P_KA, P_KQ, P_WF, P_UA_LO, P_UA_HI, P_UQ_MAX, P_AMP_ON, P_QUAD_ON = range(9)
 P_FIELDS = 9
 FIELD_SIZE = 16 + 4 * len(MONOMIALS)          # linear 4x4 + cubic 4x20 per actuator
-PACKED_SIZE = P_FIELDS + 3 * FIELD_SIZE
-#: number of loop states
-LOOP_STATES = 4
+#: fields (pump, DC cos, DC sin, pumped cos, pumped sin), then the compensation scalars
+P_DC_ON = P_FIELDS + 5 * FIELD_SIZE           # damping compensation switch (0/1)
+P_ID_RATE = P_DC_ON + 1                       # identification rate gamma [1/s]
+P_GA_INV = P_DC_ON + 2                        # 1/G_A0: r error -> required pump command
+P_DC_GAIN = P_DC_ON + 3                       # u_D per unit identified 2-theta amplitude
+P_UD_MAX = P_DC_ON + 4                        # |u_D| limit [1]
+P_ID_GATE = P_DC_ON + 5                       # identify only while |r_f - r_set| < this
+P_QFF = P_DC_ON + 6                           # quadrature feed-forward per unit u_D [V^2]
+PACKED_SIZE = P_DC_ON + 7
+#: the identification adapts only while the filtered amplitude is within this fraction of the
+#: set-point (the start-up transient of u_A is no damping signature)
+IDENTIFICATION_GATE = 1e-3
+#: number of loop states (r_f, q_f, u_A, u_Q, z_0, z_c, z_s)
+LOOP_STATES = 7
 
 
 
 @njit(cache=True)
-def control_rhs(x0, x1, x2, x3, c0, c1, c2, c3, p):
+def control_rhs(x0, x1, x2, x3, c0, c1, c2, c3, c4, c5, c6, p):
     """The control law: added slow-flow derivatives and loop-state derivatives [1/s].
 
-    ``x`` = (a, m, b, n); ``c`` = (r_f, q_f, u_A, u_Q) (filtered major semi-axis and
-    quadrature [gap fraction], pump command [1], quadrature command [V^2]); ``p`` the packed
-    array of :meth:`ControlLaw.packed`.  Returns (dx0, dx1, dx2, dx3, dc0, dc1, dc2, dc3).
+    ``x`` = (a, m, b, n); ``c`` = (r_f, q_f, u_A, u_Q, z_0, z_c, z_s) (filtered major
+    semi-axis and quadrature [gap fraction], pump command [1], quadrature command [V^2], the
+    damping identification's fit of the required pump command [1]); ``p`` the packed array of
+    :meth:`ControlLaw.packed`.  Returns (dx0, .., dx3, dc0, .., dc6).
     Plain arithmetic only (numba-compatible, no Python objects, no allocation).
     """
     ar = 0.5 * (x0 + x3)
@@ -74,23 +91,38 @@ def control_rhs(x0, x1, x2, x3, c0, c1, c2, c3, p):
         cos2, sin2 = pr / nab, pi_ / nab
     lo, hi, qmax = p[P_UA_LO], p[P_UA_HI], p[P_UQ_MAX]
     w_a = min(max(c2, lo), hi) * p[P_AMP_ON]
-    u_q = min(max(c3, -qmax), qmax) * p[P_QUAD_ON]
+    # damping identification (LMS on the required pump command) and compensation (17.8)
+    dc_on = p[P_DC_ON]
+    u_req = min(max(c2, lo), hi) + (p[P_SETPOINT] - c0) * p[P_GA_INV]
+    err = (u_req - (c4 + c5 * cos2 + c6 * sin2)) * p[P_ID_RATE] * dc_on
+    if abs(c0 - p[P_SETPOINT]) > p[P_ID_GATE]:
+        err = 0.0
+    udm = p[P_UD_MAX]
+    u_d = min(max(p[P_DC_GAIN] * (c5 * sin2 - c6 * cos2), -udm), udm) * dc_on
+    y_c, y_s = -u_d * sin2, u_d * cos2
+    # quadrature command plus the feed-forward that cancels the compensation's quadrature
+    u_q = min(max(c3 + p[P_QFF] * u_d, -qmax), qmax) * p[P_QUAD_ON]
     w_c, w_s = -u_q * sin2, u_q * cos2
+    bpc, bps = P_FIELDS + 3 * FIELD_SIZE, P_FIELDS + 4 * FIELD_SIZE
     mono = (x0*x0*x0, x0*x0*x1, x0*x0*x2, x0*x0*x3, x0*x1*x1, x0*x1*x2, x0*x1*x3, x0*x2*x2,
                 x0*x2*x3, x0*x3*x3, x1*x1*x1, x1*x1*x2, x1*x1*x3, x1*x2*x2, x1*x2*x3,
                 x1*x3*x3, x2*x2*x2, x2*x2*x3, x2*x3*x3, x3*x3*x3)
     ba, bc, bs = P_FIELDS, P_FIELDS + FIELD_SIZE, P_FIELDS + 2 * FIELD_SIZE
     d0 = d1 = d2 = d3 = 0.0
-    if w_a != 0.0 or u_q != 0.0:
+    if w_a != 0.0 or u_q != 0.0 or u_d != 0.0:
         for i in range(4):
             ra, rc, rs = ba + 4 * i, bc + 4 * i, bs + 4 * i
-            acc = ((w_a * p[ra] + w_c * p[rc] + w_s * p[rs]) * x0
-                   + (w_a * p[ra + 1] + w_c * p[rc + 1] + w_s * p[rs + 1]) * x1
-                   + (w_a * p[ra + 2] + w_c * p[rc + 2] + w_s * p[rs + 2]) * x2
-                   + (w_a * p[ra + 3] + w_c * p[rc + 3] + w_s * p[rs + 3]) * x3)
+            rpc, rps = bpc + 4 * i, bps + 4 * i
+            acc = 0.0
+            for j in range(4):
+                acc += (w_a * p[ra + j] + w_c * p[rc + j] + w_s * p[rs + j]
+                        + y_c * p[rpc + j] + y_s * p[rps + j]) * (
+                            x0 if j == 0 else x1 if j == 1 else x2 if j == 2 else x3)
             ca, cc, cs = ba + 16 + 20 * i, bc + 16 + 20 * i, bs + 16 + 20 * i
+            cpc, cps = bpc + 16 + 20 * i, bps + 16 + 20 * i
             for k in range(20):
-                acc += (w_a * p[ca + k] + w_c * p[cc + k] + w_s * p[cs + k]) * mono[k]
+                acc += (w_a * p[ca + k] + w_c * p[cc + k] + w_s * p[cs + k]
+                        + y_c * p[cpc + k] + y_s * p[cps + k]) * mono[k]
             if i == 0:
                 d0 = acc
             elif i == 1:
@@ -106,77 +138,88 @@ def control_rhs(x0, x1, x2, x3, c0, c1, c2, c3, p):
     d_q = -p[P_KQ] * c1 * p[P_QUAD_ON]
     if (c3 >= qmax and d_q > 0.0) or (c3 <= -qmax and d_q < 0.0):
         d_q = 0.0
-    return (d0, d1, d2, d3, wf * (r - c0), wf * (q - c1), d_a, d_q)
+    return (d0, d1, d2, d3, wf * (r - c0), wf * (q - c1), d_a, d_q, err,
+            2.0 * err * cos2, 2.0 * err * sin2)
 
 
 @njit(cache=True)
-def controlled_exact_rhs(x0, x1, x2, x3, c0, c1, c2, c3, rate, coef, p):
+def controlled_exact_rhs(x0, x1, x2, x3, c0, c1, c2, c3, c4, c5, c6, rate, coef, p):
     """:func:`~mrig_sim.dynamics.exact_electrostatics.exact_flow_rhs` plus
     :func:`control_rhs` in one compiled call (exact electrostatics)."""
     f0, f1, f2, f3 = exact_flow_rhs(x0, x1, x2, x3, rate, coef)
-    e0, e1, e2, e3, h0, h1, h2, h3 = control_rhs(x0, x1, x2, x3, c0, c1, c2, c3, p)
-    return (f0 + e0, f1 + e1, f2 + e2, f3 + e3, h0, h1, h2, h3)
+    e = control_rhs(x0, x1, x2, x3, c0, c1, c2, c3, c4, c5, c6, p)
+    return (f0 + e[0], f1 + e[1], f2 + e[2], f3 + e[3], e[4], e[5], e[6], e[7], e[8], e[9],
+            e[10])
 
 
 @njit(cache=True)
-def controlled_exact_substep(x0, x1, x2, x3, c0, c1, c2, c3, r0, slope, h, coef, p):
+def controlled_exact_substep(x0, x1, x2, x3, c0, c1, c2, c3, c4, c5, c6, r0, slope, h, coef,
+                             p):
     """One classical RK4 sub-step of length h [s] of :func:`controlled_exact_rhs` with the
-    base rate r0 + slope t over it; returns the 8 new components (the stepper adds noise and
+    base rate r0 + slope t over it; returns the 11 new components (the stepper adds noise and
     checks contact after it, as in the open loop)."""
     hh = 0.5 * h
     rm, r1 = r0 + slope * hh, r0 + slope * h
-    k0 = controlled_exact_rhs(x0, x1, x2, x3, c0, c1, c2, c3, r0, coef, p)
-    k1 = controlled_exact_rhs(x0 + hh * k0[0], x1 + hh * k0[1], x2 + hh * k0[2],
-                              x3 + hh * k0[3], c0 + hh * k0[4], c1 + hh * k0[5],
-                              c2 + hh * k0[6], c3 + hh * k0[7], rm, coef, p)
-    k2 = controlled_exact_rhs(x0 + hh * k1[0], x1 + hh * k1[1], x2 + hh * k1[2],
-                              x3 + hh * k1[3], c0 + hh * k1[4], c1 + hh * k1[5],
-                              c2 + hh * k1[6], c3 + hh * k1[7], rm, coef, p)
-    k3 = controlled_exact_rhs(x0 + h * k2[0], x1 + h * k2[1], x2 + h * k2[2],
-                              x3 + h * k2[3], c0 + h * k2[4], c1 + h * k2[5],
-                              c2 + h * k2[6], c3 + h * k2[7], r1, coef, p)
+    y = (x0, x1, x2, x3, c0, c1, c2, c3, c4, c5, c6)
+    k0 = controlled_exact_rhs(x0, x1, x2, x3, c0, c1, c2, c3, c4, c5, c6, r0, coef, p)
+    k1 = controlled_exact_rhs(
+        y[0] + hh * k0[0], y[1] + hh * k0[1], y[2] + hh * k0[2], y[3] + hh * k0[3],
+        y[4] + hh * k0[4], y[5] + hh * k0[5], y[6] + hh * k0[6], y[7] + hh * k0[7],
+        y[8] + hh * k0[8], y[9] + hh * k0[9], y[10] + hh * k0[10], rm, coef, p)
+    k2 = controlled_exact_rhs(
+        y[0] + hh * k1[0], y[1] + hh * k1[1], y[2] + hh * k1[2], y[3] + hh * k1[3],
+        y[4] + hh * k1[4], y[5] + hh * k1[5], y[6] + hh * k1[6], y[7] + hh * k1[7],
+        y[8] + hh * k1[8], y[9] + hh * k1[9], y[10] + hh * k1[10], rm, coef, p)
+    k3 = controlled_exact_rhs(
+        y[0] + h * k2[0], y[1] + h * k2[1], y[2] + h * k2[2], y[3] + h * k2[3],
+        y[4] + h * k2[4], y[5] + h * k2[5], y[6] + h * k2[6], y[7] + h * k2[7],
+        y[8] + h * k2[8], y[9] + h * k2[9], y[10] + h * k2[10], r1, coef, p)
     s = h / 6.0
-    return (x0 + s * (k0[0] + 2.0 * (k1[0] + k2[0]) + k3[0]),
-            x1 + s * (k0[1] + 2.0 * (k1[1] + k2[1]) + k3[1]),
-            x2 + s * (k0[2] + 2.0 * (k1[2] + k2[2]) + k3[2]),
-            x3 + s * (k0[3] + 2.0 * (k1[3] + k2[3]) + k3[3]),
-            c0 + s * (k0[4] + 2.0 * (k1[4] + k2[4]) + k3[4]),
-            c1 + s * (k0[5] + 2.0 * (k1[5] + k2[5]) + k3[5]),
-            c2 + s * (k0[6] + 2.0 * (k1[6] + k2[6]) + k3[6]),
-            c3 + s * (k0[7] + 2.0 * (k1[7] + k2[7]) + k3[7]))
+    return (y[0] + s * (k0[0] + 2.0 * (k1[0] + k2[0]) + k3[0]),
+            y[1] + s * (k0[1] + 2.0 * (k1[1] + k2[1]) + k3[1]),
+            y[2] + s * (k0[2] + 2.0 * (k1[2] + k2[2]) + k3[2]),
+            y[3] + s * (k0[3] + 2.0 * (k1[3] + k2[3]) + k3[3]),
+            y[4] + s * (k0[4] + 2.0 * (k1[4] + k2[4]) + k3[4]),
+            y[5] + s * (k0[5] + 2.0 * (k1[5] + k2[5]) + k3[5]),
+            y[6] + s * (k0[6] + 2.0 * (k1[6] + k2[6]) + k3[6]),
+            y[7] + s * (k0[7] + 2.0 * (k1[7] + k2[7]) + k3[7]),
+            y[8] + s * (k0[8] + 2.0 * (k1[8] + k2[8]) + k3[8]),
+            y[9] + s * (k0[9] + 2.0 * (k1[9] + k2[9]) + k3[9]),
+            y[10] + s * (k0[10] + 2.0 * (k1[10] + k2[10]) + k3[10]))
 
 
 def controlled_substep(flow_rhs, law: ControlLaw, coef: np.ndarray | None = None):
-    """``(x0..x3, c0..c3, r0, slope, h) -> 8 new components``: one RK4 sub-step of the slow
+    """``(x0..x3, c0..c6, r0, slope, h) -> 11 new components``: one RK4 sub-step of the slow
     flow plus the loops.  Exact electrostatics: one compiled call
     (:func:`controlled_exact_substep`); quartic: Python RK4 on :func:`controlled_rhs`."""
     packed = law.packed
     if coef is not None:
         kernel = controlled_exact_substep
 
-        def sub_exact(x0, x1, x2, x3, c0, c1, c2, c3, r0, slope, h):
-            return kernel(x0, x1, x2, x3, c0, c1, c2, c3, r0, slope, h, coef, packed)
+        def sub_exact(x0, x1, x2, x3, c0, c1, c2, c3, c4, c5, c6, r0, slope, h):
+            return kernel(x0, x1, x2, x3, c0, c1, c2, c3, c4, c5, c6, r0, slope, h, coef,
+                          packed)
 
         return sub_exact
     f = controlled_rhs(flow_rhs, law)
 
-    def sub(x0, x1, x2, x3, c0, c1, c2, c3, r0, slope, h):
+    def sub(*args):
+        y, (r0, slope, h) = args[:-3], args[-3:]
         hh = 0.5 * h
         rm = r0 + slope * hh
-        k0 = f(x0, x1, x2, x3, c0, c1, c2, c3, r0)
-        k1 = f(*[v + hh * k for v, k in zip((x0, x1, x2, x3, c0, c1, c2, c3), k0)], rm)
-        k2 = f(*[v + hh * k for v, k in zip((x0, x1, x2, x3, c0, c1, c2, c3), k1)], rm)
-        k3 = f(*[v + h * k for v, k in zip((x0, x1, x2, x3, c0, c1, c2, c3), k2)],
-               r0 + slope * h)
+        k0 = f(*y, r0)
+        k1 = f(*[v + hh * k for v, k in zip(y, k0)], rm)
+        k2 = f(*[v + hh * k for v, k in zip(y, k1)], rm)
+        k3 = f(*[v + h * k for v, k in zip(y, k2)], r0 + slope * h)
         s = h / 6.0
         return tuple(v + s * (a + 2.0 * (b + c) + d) for v, a, b, c, d in zip(
-            (x0, x1, x2, x3, c0, c1, c2, c3), k0, k1, k2, k3))
+            y, k0, k1, k2, k3))
 
     return sub
 
 
 def controlled_rhs(flow_rhs, law: ControlLaw, coef: np.ndarray | None = None):
-    """``(x0..x3, c0..c3, rate) -> 8 derivatives`` [1/s]: the slow flow plus the control law.
+    """``(x0..x3, c0..c6, rate) -> 11 derivatives`` [1/s]: the slow flow plus the control law.
 
     The one place where the stepper calls the control law.  ``coef``: the packed exact-kernel
     coefficients when ``flow_rhs`` is the exact kernel (then one compiled call does both)."""
@@ -184,16 +227,16 @@ def controlled_rhs(flow_rhs, law: ControlLaw, coef: np.ndarray | None = None):
     if coef is not None:
         kernel = controlled_exact_rhs
 
-        def rhs_exact(x0, x1, x2, x3, c0, c1, c2, c3, rate):
-            return kernel(x0, x1, x2, x3, c0, c1, c2, c3, rate, coef, packed)
+        def rhs_exact(x0, x1, x2, x3, c0, c1, c2, c3, c4, c5, c6, rate):
+            return kernel(x0, x1, x2, x3, c0, c1, c2, c3, c4, c5, c6, rate, coef, packed)
 
         return rhs_exact
     ctrl = control_rhs
 
-    def rhs(x0, x1, x2, x3, c0, c1, c2, c3, rate):
+    def rhs(x0, x1, x2, x3, c0, c1, c2, c3, c4, c5, c6, rate):
         d0, d1, d2, d3 = flow_rhs(x0, x1, x2, x3, rate)
-        e0, e1, e2, e3, h0, h1, h2, h3 = ctrl(x0, x1, x2, x3, c0, c1, c2, c3, packed)
-        return (d0 + e0, d1 + e1, d2 + e2, d3 + e3, h0, h1, h2, h3)
+        e = ctrl(x0, x1, x2, x3, c0, c1, c2, c3, c4, c5, c6, packed)
+        return (d0 + e[0], d1 + e[1], d2 + e[2], d3 + e[3]) + tuple(e[4:])
 
     return rhs
 
@@ -229,8 +272,27 @@ def actuator_fields(system: ModalSystem) -> tuple[SlowFlow, SlowFlow, SlowFlow]:
     return out[0], out[1], out[2]
 
 
+def compensation_fields(system: ModalSystem) -> tuple[SlowFlow, SlowFlow]:
+    """Averaged fields of the pumped 2n rim harmonic (cos, sin) whose time profile is the
+    uniform pumped part V^2(t) - P0 [1/s per unit input: fraction of the uniform pumped part]:
+    the damping compensation's actuator (docs/model.md 17.8; quartic co-energy)."""
+    from mrig_sim.resonator.electrostatics import ElectrodeChannel  # noqa: PLC0415
+
+    base = _quartic(system)
+    _, p1, p2 = system.voltage_squared
+    f0 = SlowFlow.from_system(base)
+    out = []
+    for sine in (False, True):
+        ch = ElectrodeChannel(2, sine, (0.0, p1, p2), tuple(system.meander_harmonics))
+        f1 = SlowFlow.from_system(replace(base, channels=tuple(base.channels) + (ch,)))
+        out.append(replace(f0, linear=f1.linear - f0.linear,
+                           coriolis=np.zeros((4, 4)), cubic=f1.cubic - f0.cubic))
+    return out[0], out[1]
+
+
 def full_control_force(system: ModalSystem, c: float, s: float, psi: float, u_a: float,
-                       v_c: float, v_s: float) -> tuple[float, float]:
+                       v_c: float, v_s: float, y_c: float = 0.0,
+                       y_s: float = 0.0) -> tuple[float, float]:
     """The actuators' modal force (left-hand side of M q'' + ... , tau time) at q = (C, S):
     ``-e [u_A dV^2(psi) (E2 q + grad P_e) + v_c grad Phi_2c + v_s grad Phi_2s]`` (quartic
     co-energy), for the fast modal ODE (validation, ``--model full``)."""
@@ -249,7 +311,15 @@ def full_control_force(system: ModalSystem, c: float, s: float, psi: float, u_a:
     tc, ts = cubic_force_tensor(cos_ch.quartic), cubic_force_tensor(sin_ch.quartic)
     force = force + v_c * (hc @ q + np.einsum("ijkl,j,k,l->i", tc, q, q, q))
     force = force + v_s * (hs @ q + np.einsum("ijkl,j,k,l->i", ts, q, q, q))
+    if y_c != 0.0 or y_s != 0.0:    # damping compensation: pumped 2n harmonic (17.8)
+        force = force + dv2 * (y_c * (hc @ q + np.einsum("ijkl,j,k,l->i", tc, q, q, q))
+                               + y_s * (hs @ q + np.einsum("ijkl,j,k,l->i", ts, q, q, q)))
     return -e * float(force[0]), -e * float(force[1])
+
+
+#: share of the mean meander coefficient c_bar reserved for the damping compensation's group
+#: meander differences (taken off both ends of the pump command's range)
+COMPENSATION_SHARE = 0.25
 
 
 # -- the configured law ----------------------------------------------------------------------
@@ -277,6 +347,10 @@ class ControlLaw:
         group_dc, group_meander, group_mean_v2: per group W_g + t_g [V], c_g [V^2], P0_g [V^2].
         harmonic_weight: A_1; voltage_max: top of the voltage range [V].
         amplitude_on, quadrature_on: loop switches.
+        compensation: None, or the damping compensation (docs/model.md 17.8):
+            (fields (pumped cos, pumped sin), identification rate gamma [1/s], 1/G_A0,
+            compensation gain (u_D per unit identified 2-theta amplitude), |u_D| limit,
+            G_d = du_A*/d(damping fraction), quadrature feed-forward [V^2 per unit u_D]).
     """
 
     setpoint: float
@@ -298,6 +372,7 @@ class ControlLaw:
     voltage_max: float
     amplitude_on: bool = True
     quadrature_on: bool = True
+    compensation: tuple | None = None
 
     @property
     def packed(self) -> np.ndarray:
@@ -316,6 +391,16 @@ class ControlLaw:
                 base = P_FIELDS + j * FIELD_SIZE
                 p[base:base + 16] = f.linear.reshape(16)
                 p[base + 16:base + FIELD_SIZE] = f.cubic.reshape(4 * len(MONOMIALS))
+            if self.compensation is not None:
+                fields, gamma, ga_inv, gain, u_max = self.compensation[:5]
+                for j, f in enumerate(fields):
+                    base = P_FIELDS + (3 + j) * FIELD_SIZE
+                    p[base:base + 16] = f.linear.reshape(16)
+                    p[base + 16:base + FIELD_SIZE] = f.cubic.reshape(4 * len(MONOMIALS))
+                p[P_DC_ON], p[P_ID_RATE], p[P_GA_INV] = 1.0, gamma, ga_inv
+                p[P_DC_GAIN], p[P_UD_MAX] = gain, u_max
+                p[P_ID_GATE] = IDENTIFICATION_GATE * self.setpoint
+                p[P_QFF] = self.compensation[6]
             object.__setattr__(self, "_packed", p)
         return self.__dict__["_packed"]
 
@@ -336,19 +421,48 @@ class ControlLaw:
                                                                                   self)))))
 
     def initial_loop_state(self, x: np.ndarray) -> np.ndarray:
-        """(r_f, q_f, u_A, u_Q) at power-on: the filters at the current r, q, the pump command
-        at the predicted operating value u_A* (feed-forward), the quadrature command 0."""
+        """(r_f, q_f, u_A, u_Q, z_0, z_c, z_s) at power-on: the filters at the current r, q,
+        the pump command at the predicted operating value u_A* (feed-forward), the quadrature
+        command 0, the damping identification at (u_A*, 0, 0) (no anisotropy known)."""
         from .orbital import orbital_elements  # noqa: PLC0415
 
         el = orbital_elements(np.asarray(x, dtype=float))
-        return np.array([el.major, el.quadrature, self.operating_pump, 0.0])
+        return np.array([el.major, el.quadrature, self.operating_pump, 0.0,
+                         self.operating_pump, 0.0, 0.0])
 
-    def commands(self, loop: np.ndarray) -> tuple[float, float]:
-        """Actuator commands (u_A [1], u_Q [V^2]) after saturation."""
+    def compensation_command(self, x: np.ndarray, loop: np.ndarray) -> float:
+        """Damping-compensation command u_D [fraction of the uniform pumped part] after
+        saturation (0 without compensation); its pumped 2n harmonic sits at
+        (-sin 2 theta, cos 2 theta) u_D (docs/model.md 17.8)."""
+        if self.compensation is None:
+            return 0.0
+        from .orbital import orbital_elements  # noqa: PLC0415
+
+        two_theta = 2.0 * orbital_elements(np.asarray(x, dtype=float)).wrapped_angle
+        gain, u_max = self.compensation[3], self.compensation[4]
+        u_d = gain * (float(loop[5]) * math.sin(two_theta)
+                      - float(loop[6]) * math.cos(two_theta))
+        return min(max(u_d, -u_max), u_max)
+
+    def identified_damping(self, loop: np.ndarray) -> tuple[float, float]:
+        """(delta, modal axis 2 n phi_d / 2 [rad]) of the damping mismatch identified so far
+        (docs/model.md 17.8; nan without compensation)."""
+        if self.compensation is None:
+            return math.nan, math.nan
+        g_d = self.compensation[5] if len(self.compensation) > 5 else math.nan
+        zc, zs = float(loop[5]), float(loop[6])
+        return 2.0 * math.hypot(zc, zs) / abs(g_d), 0.5 * math.atan2(zs * g_d, zc * g_d)
+
+    def commands(self, loop: np.ndarray, x: np.ndarray | None = None) -> tuple[float, float]:
+        """Actuator commands (u_A [1], u_Q [V^2]) after saturation (with the damping
+        compensation's quadrature feed-forward when the slow state ``x`` is given)."""
         lo, hi = self.pump_limits
         u_a = min(max(float(loop[2]), lo), hi) if self.amplitude_on else 0.0
         qm = self.quadrature_limit
-        u_q = min(max(float(loop[3]), -qm), qm) if self.quadrature_on else 0.0
+        u_q = float(loop[3])
+        if self.compensation is not None and x is not None:
+            u_q += self.compensation[6] * self.compensation_command(x, loop)
+        u_q = min(max(u_q, -qm), qm) if self.quadrature_on else 0.0
         return u_a, u_q
 
     def saturated(self, loop: np.ndarray) -> list[str]:
@@ -359,6 +473,10 @@ class ControlLaw:
             out.append("amplitude")
         if self.quadrature_on and not abs(float(loop[3])) < self.quadrature_limit:
             out.append("quadrature")
+        if self.compensation is not None and len(loop) > 6:
+            gain, u_max = self.compensation[3], self.compensation[4]
+            if gain * math.hypot(float(loop[5]), float(loop[6])) >= u_max:
+                out.append("damping compensation")
         return out
 
     def group_voltages(self, x: np.ndarray, loop: np.ndarray) -> tuple[list[float],
@@ -367,15 +485,18 @@ class ControlLaw:
         the current commands: V_g^2(t) = W_g^2 + c_g' M(t), mean P0_g' = W_g^2 + c_g'/2."""
         from .orbital import orbital_elements  # noqa: PLC0415
 
-        u_a, u_q = self.commands(loop)
+        u_a, u_q = self.commands(loop, x)
         two_theta = 2.0 * orbital_elements(np.asarray(x, dtype=float)).wrapped_angle
         d_c = -u_q * math.sin(two_theta) / (2.0 * self.harmonic_weight)
         d_s = u_q * math.cos(two_theta) / (2.0 * self.harmonic_weight)
         c_bar = float(np.mean(self.group_meander))
+        u_d = self.compensation_command(x, loop) if len(loop) > 6 else 0.0
+        e_c = -u_d * math.sin(two_theta) * c_bar / (2.0 * self.harmonic_weight)
+        e_s = u_d * math.cos(two_theta) * c_bar / (2.0 * self.harmonic_weight)
         dc, ac = [], []
         for g, (p0, cg) in enumerate(zip(self.group_mean_v2, self.group_meander)):
             p0n = p0 + (d_c, d_s, -d_c, -d_s)[g]
-            cn = cg + u_a * c_bar
+            cn = cg + u_a * c_bar + (e_c, e_s, -e_c, -e_s)[g]
             w = math.sqrt(max(p0n - 0.5 * cn, 0.0))
             dc.append(w)
             ac.append(math.sqrt(max(p0n + 0.5 * cn, 0.0)) - w)
@@ -403,6 +524,9 @@ def build_control(model, params) -> ControlLaw | None:
     from mrig_sim.params.errors import ParameterError  # noqa: PLC0415
 
     if params["control.mode"] != "whole_angle":
+        if params["control.damping_compensation"]:
+            raise ParameterError("control.damping_compensation: true needs control.mode "
+                                 "'whole_angle' (it acts through the amplitude loop)")
         return None
     if model.coefficients.mode_number != 3:
         raise ParameterError("control.mode: 'whole_angle' needs resonator.mode_number 3 (the "
@@ -418,12 +542,15 @@ def build_control(model, params) -> ControlLaw | None:
                     setpoint=float(params["control.amplitude_setpoint"]),
                     amplitude_gain=float(params["control.amplitude_gain"]),
                     quadrature_gain=float(params["control.quadrature_gain"]),
-                    filter_rate=2.0 * math.pi * float(params["control.filter_bandwidth"]))
+                    filter_rate=2.0 * math.pi * float(params["control.filter_bandwidth"]),
+                    damping_compensation=bool(params["control.damping_compensation"]),
+                    identification_rate=float(params["control.identification_rate"]))
 
 
 def make_law(system: ModalSystem, ideal: SlowFlow, levels, coverage: float, *,
              setpoint: float, amplitude_gain: float, quadrature_gain: float,
-             filter_rate: float) -> ControlLaw:
+             filter_rate: float, damping_compensation: bool = False,
+             identification_rate: float = 1.0) -> ControlLaw:
     """The law for one modal system (``levels`` from :func:`group_levels`; ``ideal`` the slow
     flow of the same system without defects; rates in 1/s).  Saturation limits from the
     voltage range [0, 200] V: the quadrature pairs get half of the smallest group's DC V^2,
@@ -442,6 +569,8 @@ def make_law(system: ModalSystem, ideal: SlowFlow, levels, coverage: float, *,
     hi = min(2.0 * (min(v * v for v in dc) - headroom) / c_bar,
              2.0 * (vmax * vmax - headroom - max(p + 0.5 * c for p, c in
                                                    zip(mean_v2, meander))) / c_bar)
+    if damping_compensation:    # headroom for the pumped 2n harmonic (17.8)
+        lo, hi = lo + COMPENSATION_SHARE, hi - COMPENSATION_SHARE
     fields = actuator_fields(system)
     found = operating_point(ideal, fields, setpoint, (lo, hi))
     if found is None:
@@ -450,18 +579,29 @@ def make_law(system: ModalSystem, ideal: SlowFlow, levels, coverage: float, *,
             f"that any pump command in [{lo:.3g}, {hi:.3g}] (the voltage range) holds; "
             "lower it or raise excitation.ac_voltage")
     x_star, u_star, g_a, g_q, lam_q = found
-    return ControlLaw(
+    law = ControlLaw(
         setpoint=setpoint, amplitude_gain=amplitude_gain, quadrature_gain=quadrature_gain,
         filter_rate=filter_rate, amplitude_dc_gain=g_a, quadrature_dc_gain=g_q,
         quadrature_rate=lam_q, pump_limits=(lo, hi), quadrature_limit=2.0 * weight * headroom,
         operating_point=x_star, operating_pump=u_star, fields=fields, group_dc=dc,
         group_meander=meander, group_mean_v2=mean_v2, harmonic_weight=weight,
         voltage_max=vmax)
+    if not damping_compensation:
+        return law
+    from .control_design import compensation_design  # noqa: PLC0415
+
+    comp = compensation_fields(system)
+    g_d, k_f, g_comp, q_ff = compensation_design(ideal, law, comp)
+    # u_D cancels the identified drift k_F (z_c sin 2t - z_s cos 2t): u_D = -drift / G_comp;
+    # |e_g| <= COMPENSATION_SHARE c_bar per group: |u_D| <= 2 A_1 COMPENSATION_SHARE
+    return replace(law, compensation=(comp, float(identification_rate), 1.0 / g_a,
+                                      -k_f / g_comp, 2.0 * weight * COMPENSATION_SHARE, g_d,
+                                      q_ff))
 
 
 def full_controlled_rhs(system: ModalSystem, law: ControlLaw, tau: float, y,
                         rate_hat: float) -> np.ndarray:
-    """d/dtau of y = (C, S, C', S', r_f, q_f, u_A, u_Q): the fast modal ODE with the actuator
+    """d/dtau of y = (C, S, C', S', r_f, q_f, u_A, u_Q, z_0, z_c, z_s): the fast modal ODE with the actuator
     forces of the loops, the loops driven by the osculating slow state
     (a = C cos psi - C'/nu sin psi, ...) -- what a demodulator with the drive reference sees
     before its low-pass (validation, ``--model full``)."""
@@ -473,13 +613,15 @@ def full_controlled_rhs(system: ModalSystem, law: ControlLaw, tau: float, y,
          s * sp + ds / nu * cp)
     loop = [float(v) for v in y[4:]]
     d = control_rhs(*x, *loop, law.packed)
-    u_a, u_q = law.commands(np.array(loop))
+    u_a, u_q = law.commands(np.array(loop), np.array(x))
     ar, ai = 0.5 * (x[0] + x[3]), 0.5 * (x[2] - x[1])
     br, bi = 0.5 * (x[0] - x[3]), 0.5 * (x[2] + x[1])
     two_theta = math.atan2(ar * bi + ai * br, ar * br - ai * bi)
+    u_d = law.compensation_command(np.array(x), np.array(loop))
     f_c, f_s = full_control_force(system, c, s, psi, u_a, -u_q * math.sin(two_theta),
-                                  u_q * math.cos(two_theta))
-    out = np.empty(8)
+                                  u_q * math.cos(two_theta), -u_d * math.sin(two_theta),
+                                  u_d * math.cos(two_theta))
+    out = np.empty(4 + LOOP_STATES)
     out[:4] = system.full_rhs(tau, y[:4], rate_hat)
     mi = system.mass_inverse
     out[2] -= mi[0, 0] * f_c + mi[0, 1] * f_s

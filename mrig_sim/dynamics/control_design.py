@@ -65,9 +65,10 @@ def closed_loop_jacobian(flow: SlowFlow, law: ControlLaw, rate: float = 0.0) -> 
     y0 = np.concatenate([law.operating_point,
                          [law.setpoint, 0.0, law.operating_pump, 0.0]])
     packed = law.packed
+    ident = (law.operating_pump, 0.0, 0.0)   # identification states: slow, held (17.8)
 
     def f(y: np.ndarray) -> np.ndarray:
-        d = np.array(control_rhs(*[float(v) for v in y], packed))
+        d = np.array(control_rhs(*[float(v) for v in y], *ident, packed)[:8])
         d[:4] += flow.rhs(y[:4], rate)
         return d
 
@@ -145,3 +146,41 @@ def whole_angle_arw(model, diffusion: np.ndarray) -> dict[str, float]:
     return {"closed_loop": math.sqrt(float(bw @ bw)) / eta,
             "ideal_loops": math.sqrt(float(cov[2, 2])) / (law.setpoint * eta),
             "amplitude": law.setpoint}
+
+
+def compensation_design(ideal: SlowFlow, law: ControlLaw, comp: tuple[SlowFlow, SlowFlow],
+                        step: float = 1e-4) -> tuple[float, float, float, float]:
+    """(G_d, k_F, G_comp, q_ff) of the damping compensation (docs/model.md 17.8), from the
+    parameters: G_d = d u_A* / d epsilon, the pump command's change when the damping along the
+    pattern grows by the fraction epsilon (central difference of the operating point);
+    k_F = omega/(2Q)/G_d [1/s], the drift per unit of the identified 2-theta amplitude of u_A;
+    G_comp = d theta'/d u_D [1/s], the closed loop's pattern rotation per unit compensation
+    command (phase reduction with the left null vector of the 8x8 closed-loop Jacobian);
+    q_ff [V^2 per unit u_D]: the quadrature command that cancels the compensation's own
+    quadrature drive (so the quadrature loop need not track it while the pattern turns)."""
+    from dataclasses import replace  # noqa: PLC0415
+
+    from .control import ControlLaw as _Law  # noqa: PLC0415, F401
+
+    system = ideal.system
+    pumps = []
+    for eps in (step, -step):
+        flow = SlowFlow.from_system(replace(system,
+                                            damping_matrix=system.damping_matrix * (1 + eps)))
+        found = operating_point(flow, law.fields, law.setpoint, (-10.0, 10.0))
+        if found is None:
+            raise ValueError("damping compensation: no operating point for the damping step")
+        pumps.append(found[1])
+    g_d = (pumps[0] - pumps[1]) / (2.0 * step)
+    k_f = system.omega * float(np.trace(system.damping_matrix)) / 4.0 / g_d
+    jac = closed_loop_jacobian(ideal, law)
+    vals, left = np.linalg.eig(jac.T)
+    w = left[:, int(np.argmin(np.abs(vals)))].real
+    a, m, b, n = law.operating_point
+    w = w / float(w[:4] @ np.array([-b, -n, a, m]))
+    x = law.operating_point
+    g_comp = float(w[:4] @ comp[1].rhs(x, 0.0))   # theta = 0: the sin channel
+    beta = math.atan2(x[1], x[0])
+    c_q = np.array([-math.sin(beta), math.cos(beta)])   # quadrature drive (17.3)
+    q_ff = -float(c_q @ comp[1].rhs(x, 0.0)[2:]) / float(c_q @ law.fields[2].rhs(x, 0.0)[2:])
+    return float(g_d), float(k_f), g_comp, q_ff

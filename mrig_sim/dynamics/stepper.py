@@ -43,7 +43,7 @@ import numpy as np
 
 from . import kernel as _kernel
 
-from .control import ControlLaw, controlled_rhs, controlled_substep
+from .control import LOOP_STATES, ControlLaw, controlled_rhs, controlled_substep
 from .errors import NonFiniteInputError
 from .orbital import rim_amplitude
 from .slow_flow import MONOMIALS, SlowFlow
@@ -139,7 +139,7 @@ class SlowFlowStepper:
         self._control = None                            # whole-angle loops (set_control)
         self._crhs = None
         self._csub = None
-        self._loop: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+        self._loop: tuple[float, ...] = (0.0,) * LOOP_STATES
         self._control_rho = 0.0
         self._select_path()
 
@@ -248,7 +248,7 @@ class SlowFlowStepper:
     def set_control(self, law: ControlLaw | None, loop_state: np.ndarray | None = None) -> None:
         """Whole-angle loops (:mod:`mrig_sim.dynamics.control`) or None (open loop).
 
-        ``loop_state`` (r_f, q_f, u_A, u_Q): kept when None and a law was already running,
+        ``loop_state`` (r_f, q_f, u_A, u_Q[, z_0, z_c, z_s]): kept when None and a law was already running,
         else the law's power-on state at the current slow state."""
         if law is None:
             self._control, self._crhs, self._csub, self._control_rho = None, None, None, 0.0
@@ -257,7 +257,10 @@ class SlowFlowStepper:
         if loop_state is None:
             loop_state = (self._loop if self._control is not None
                           else law.initial_loop_state(np.array(self._x)))
-        loop = tuple(float(v) for v in np.asarray(loop_state, dtype=float).reshape(4))
+        loop_state = np.asarray(loop_state, dtype=float).reshape(-1)
+        if loop_state.size == 4:        # (r_f, q_f, u_A, u_Q): identification at power-on
+            loop_state = np.concatenate([loop_state, [law.operating_pump, 0.0, 0.0]])
+        loop = tuple(float(v) for v in loop_state.reshape(LOOP_STATES))
         if not all(math.isfinite(v) for v in loop):
             raise NonFiniteInputError(f"loop state must be finite, got {loop}")
         self._control, self._loop = law, loop
@@ -273,7 +276,7 @@ class SlowFlowStepper:
 
     @property
     def loop_state(self) -> np.ndarray:
-        """(r_f, q_f, u_A, u_Q) of the loops (zeros in open loop)."""
+        """(r_f, q_f, u_A, u_Q, z_0, z_c, z_s) of the loops (zeros in open loop)."""
         return np.array(self._loop)
 
     def set_diffusion(self, diffusion: np.ndarray | None,
@@ -481,10 +484,9 @@ class SlowFlowStepper:
             g = mult[0]
             dws = (mult[1] * math.sqrt(h) * mult[2].standard_normal(count)).tolist()
         x0, x1, x2, x3 = self._x
-        c0, c1, c2, c3 = self._loop
+        c = self._loop
         for i in range(count):
-            y0, y1, y2, y3, *z = sub(x0, x1, x2, x3, c0, c1, c2, c3, rate + slope * (i * h),
-                                     slope, h)
+            y0, y1, y2, y3, *z = sub(x0, x1, x2, x3, *c, rate + slope * (i * h), slope, h)
             if noise is not None:
                 w = noise[i]
                 y0, y1, y2, y3 = y0 + w[0], y1 + w[1], y2 + w[2], y3 + w[3]
@@ -494,21 +496,21 @@ class SlowFlowStepper:
                 a = g(*y, 0.0)
                 b = g(*(y[j] + a[j] * dw for j in range(4)), 0.0)
                 y0, y1, y2, y3 = (y[j] + 0.5 * dw * (a[j] + b[j]) for j in range(4))
-            # one test for all 8 (a sum of finite floats that is not finite: inf/nan inside)
-            finite = math.isfinite(y0 + y1 + y2 + y3 + z[0] + z[1] + z[2] + z[3])
+            # one test for all (a sum of finite floats that is not finite: inf/nan inside)
+            finite = math.isfinite(y0 + y1 + y2 + y3 + sum(z))
             if not finite or not (math.hypot(y0 + y3, y2 - y1)
                                   + math.hypot(y0 - y3, y2 + y1) < 2.0):
                 if finite:
                     x0, x1, x2, x3 = y0, y1, y2, y3
-                    c0, c1, c2, c3 = z
-                self._x, self._loop = (x0, x1, x2, x3), (c0, c1, c2, c3)
+                    c = tuple(z)
+                self._x, self._loop = (x0, x1, x2, x3), c
                 self.time += (i + 1) * h
                 self.status = "contact"
                 self.substeps += i + 1
                 return self.status
             x0, x1, x2, x3 = y0, y1, y2, y3
-            c0, c1, c2, c3 = z
-        self._x, self._loop = (x0, x1, x2, x3), (c0, c1, c2, c3)
+            c = tuple(z)
+        self._x, self._loop = (x0, x1, x2, x3), c
         self.time += dt
         self.substeps += count
         if skipped > 0.0:

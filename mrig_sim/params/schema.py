@@ -229,6 +229,13 @@ SPECS: tuple[ParameterSpec, ...] = (
     _f("control.filter_bandwidth", 200.0, "Hz",
        "-3 dB bandwidth of the loops' first-order demodulator low-pass (the loop delay)",
        1.0, 1e4, group="tuning"),
+    ParameterSpec("control.damping_compensation", "bool", False, "",
+                  "whole_angle only: identify the damping mismatch from the amplitude loop's "
+                  "command u_A(theta) and cancel its drift with a pumped 2n-harmonic coupling "
+                  "(docs/model.md 17.8)", group="tuning"),
+    _f("control.identification_rate", 1.0, "1/s",
+       "adaptation rate gamma of the damping identification (LMS on u_A(theta); keep it well "
+       "below 2|eta Omega|, docs/model.md 17.8)", 0.0, 1e3, lo_ex=True, group="tuning"),
     # --- integration ------------------------------------------------------------------------
     _f("integration.max_step", 2.5e-4, "s",
        "largest internal RK4 step of the slow flow (a smaller one is used automatically when "
