@@ -475,7 +475,7 @@ class ControlLaw:
             out.append("quadrature")
         if self.compensation is not None and len(loop) > 6:
             gain, u_max = self.compensation[3], self.compensation[4]
-            if gain * math.hypot(float(loop[5]), float(loop[6])) >= u_max:
+            if abs(gain) * math.hypot(float(loop[5]), float(loop[6])) >= u_max:
                 out.append("damping compensation")
         return out
 

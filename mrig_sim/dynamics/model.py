@@ -63,7 +63,8 @@ class GyroModel:
                     initial_amplitude=float(params["initial.amplitude"]),
                     initial_pattern_angle=float(params["initial.pattern_angle"]),
                     max_step=float(params["integration.max_step"]))
-        if params.get("control.mode", "open_loop") == "whole_angle":
+        if (params.get("control.mode", "open_loop") == "whole_angle"
+                or params.get("control.damping_compensation", False)):
             from .control import build_control  # noqa: PLC0415
 
             object.__setattr__(model, "control", build_control(model, params))

@@ -390,8 +390,14 @@ class GyroCore:
         if law is None:
             return out
         loop = self._stepper.loop_state
-        u_a, u_q = law.commands(loop)
+        u_a, u_q = law.commands(loop, self._stepper.state)
         dc, ac = law.group_voltages(self._stepper.state, loop)
+        if law.compensation is not None:     # damping compensation (docs/model.md 17.8)
+            ident, axis = law.identified_damping(loop)
+            out |= {"damping_mismatch_identified": ident,
+                    "damping_axis_identified_rad": axis,
+                    "damping_compensation_command": law.compensation_command(
+                        self._stepper.state, loop)}
         return out | {"amplitude_setpoint": law.setpoint,
                       "amplitude_error": float(loop[0]) - law.setpoint,
                       "quadrature_filtered": float(loop[1]), "pump_command": u_a,
@@ -404,6 +410,10 @@ class GyroCore:
         values: list[tuple[str, object]] = [("control mode", st["mode"])]
         if len(st) == 1:
             return values
+        if "damping_mismatch_identified" in st:
+            values += [("damping mismatch identified", st["damping_mismatch_identified"]),
+                       ("damping axis identified [rad]", st["damping_axis_identified_rad"]),
+                       ("damping compensation u_D", st["damping_compensation_command"])]
         return values + [
             ("amplitude setpoint", st["amplitude_setpoint"]),
             ("amplitude error (filtered)", st["amplitude_error"]),
