@@ -64,8 +64,10 @@ def test_compensation_cancels_lynchs_drift(delta, rate, converge):
     # signal G_d delta / 2 = 7.4e-6 and takes longer to forget).  The residual is the
     # identification's lag (the pump command follows the damping along the turning pattern
     # ~1.7 ms late: axis bias 0.0047 rad at |eta Omega| = 2.7 rad/s, a cos 2(theta - 3 phi_d)
-    # residual 2 x 0.0047 F) plus a 4-theta harmonic of 0.002 F: measured max |drift| =
-    # 0.0106 F (1e-2, +-5 rad/s) and 0.011 F (1e-4); asserted F / 40
+    # residual 2 x 0.0047 F) plus a 4-theta harmonic of 0.002 F (second order in delta);
+    # for 1e-4 a constant 0.0034 F is the eta_eff - eta scale-factor term (3.4e-5 rad/s).
+    # Measured max |drift| (12 s runs) 0.0106 F (5 rad/s), 0.0104 F (-5), 0.0138 F (1e-4);
+    # asserted F / 40
     model, early, final, drift, lynch = compensated_run(delta, rate, converge, 3.0)
     assert early[0] == pytest.approx(delta, rel=1e-2)
     assert final[0] == pytest.approx(delta, rel=2e-3)
