@@ -3,7 +3,8 @@
 The same disk (the default, and the default with unequal trims) stepped in 1 ms steps at
 Omega = 1 rad/s from its steady state, open loop and under ``control.mode: whole_angle``;
 alternating repetitions, the minimum wall time of each (the shared machine's noise is
-one-sided).  Prints us per 1 ms step, sub-steps per step and the ratio.
+one-sided); the third case has a damping mismatch 1e-2 and ``control.damping_compensation``
+under whole_angle (docs/model.md 17.8).  Prints us per 1 ms step, sub-steps per step and the ratio.
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ STEPS, REPEATS = 500, 7
 
 
 def stepper(mode: str, extra: dict) -> SlowFlowStepper:
+    if mode == "open_loop":             # control.* extras (damping compensation) need the loops
+        extra = {k: v for k, v in extra.items() if not k.startswith("control.")}
     model = GyroModel.from_parameters(ParameterSet({"control.mode": mode,
                                                     "initial.amplitude": 0.4, **extra}))
     st = SlowFlowStepper(model.flow, model.initial_state(), model.max_step)
@@ -36,7 +39,9 @@ def timed(st: SlowFlowStepper) -> tuple[float, float]:
 
 def main() -> None:
     cases = {"default disk": {},
-             "trimmed disk": {"excitation.trim_voltages": (-0.7, 1.3, 0.7, -1.3)}}
+             "trimmed disk": {"excitation.trim_voltages": (-0.7, 1.3, 0.7, -1.3)},
+             "damping-compensated disk": {"defects.damping_mismatch": 1e-2,
+                                          "control.damping_compensation": True}}
     for name, extra in cases.items():
         steppers = {mode: stepper(mode, extra) for mode in ("open_loop", "whole_angle")}
         best = {mode: (1e9, 0.0) for mode in steppers}

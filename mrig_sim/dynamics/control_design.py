@@ -118,9 +118,12 @@ def critical_gain(flow: SlowFlow, law: ControlLaw, loop: str, upper: float = 1e6
 def whole_angle_prediction(model) -> PrecessionPrediction:
     """First-order drift law under whole-angle control (docs/model.md 17.5): the quadrature
     loop removes the split-induced drift, the damping mismatch's stays (Lynch):
-    theta' = eta Omega + F sin 2 (theta - n phi_d), F = omega delta / (4 Q)."""
+    theta' = eta Omega + F sin 2 (theta - n phi_d), F = omega delta / (4 Q); F = 0 with the
+    damping compensation (17.8: cancelled to first order once identified)."""
     c = model.coefficients
     f = c.omega * c.damping_mismatch * float(np.mean(c.damping)) / 4.0
+    if model.control.compensation is not None:
+        f = 0.0     # damping compensation (17.8) cancels it to first order once identified
     angle = (c.mode_number * c.damping_angle) % math.pi
     return PrecessionPrediction(c.eta, float(f), float(angle), float(model.control.setpoint),
                                 math.nan)
