@@ -109,20 +109,16 @@ def control_rhs(x0, x1, x2, x3, c0, c1, c2, c3, c4, c5, c6, p):
                 x1*x3*x3, x2*x2*x2, x2*x2*x3, x2*x3*x3, x3*x3*x3)
     ba, bc, bs = P_FIELDS, P_FIELDS + FIELD_SIZE, P_FIELDS + 2 * FIELD_SIZE
     d0 = d1 = d2 = d3 = 0.0
-    if w_a != 0.0 or u_q != 0.0 or u_d != 0.0:
+    if w_a != 0.0 or u_q != 0.0:
         for i in range(4):
             ra, rc, rs = ba + 4 * i, bc + 4 * i, bs + 4 * i
-            rpc, rps = bpc + 4 * i, bps + 4 * i
-            acc = 0.0
-            for j in range(4):
-                acc += (w_a * p[ra + j] + w_c * p[rc + j] + w_s * p[rs + j]
-                        + y_c * p[rpc + j] + y_s * p[rps + j]) * (
-                            x0 if j == 0 else x1 if j == 1 else x2 if j == 2 else x3)
+            acc = ((w_a * p[ra] + w_c * p[rc] + w_s * p[rs]) * x0
+                   + (w_a * p[ra + 1] + w_c * p[rc + 1] + w_s * p[rs + 1]) * x1
+                   + (w_a * p[ra + 2] + w_c * p[rc + 2] + w_s * p[rs + 2]) * x2
+                   + (w_a * p[ra + 3] + w_c * p[rc + 3] + w_s * p[rs + 3]) * x3)
             ca, cc, cs = ba + 16 + 20 * i, bc + 16 + 20 * i, bs + 16 + 20 * i
-            cpc, cps = bpc + 16 + 20 * i, bps + 16 + 20 * i
             for k in range(20):
-                acc += (w_a * p[ca + k] + w_c * p[cc + k] + w_s * p[cs + k]
-                        + y_c * p[cpc + k] + y_s * p[cps + k]) * mono[k]
+                acc += (w_a * p[ca + k] + w_c * p[cc + k] + w_s * p[cs + k]) * mono[k]
             if i == 0:
                 d0 = acc
             elif i == 1:
@@ -131,6 +127,23 @@ def control_rhs(x0, x1, x2, x3, c0, c1, c2, c3, c4, c5, c6, p):
                 d2 = acc
             else:
                 d3 = acc
+    if u_d != 0.0:                      # the compensation's pumped coupling (17.8)
+        for i in range(4):
+            rpc, rps = bpc + 4 * i, bps + 4 * i
+            acc = ((y_c * p[rpc] + y_s * p[rps]) * x0 + (y_c * p[rpc + 1] + y_s * p[rps + 1]) * x1
+                   + (y_c * p[rpc + 2] + y_s * p[rps + 2]) * x2
+                   + (y_c * p[rpc + 3] + y_s * p[rps + 3]) * x3)
+            cpc, cps = bpc + 16 + 20 * i, bps + 16 + 20 * i
+            for k in range(20):
+                acc += (y_c * p[cpc + k] + y_s * p[cps + k]) * mono[k]
+            if i == 0:
+                d0 += acc
+            elif i == 1:
+                d1 += acc
+            elif i == 2:
+                d2 += acc
+            else:
+                d3 += acc
     wf = p[P_WF]
     d_a = p[P_KA] * (p[P_SETPOINT] - c0) * p[P_AMP_ON]
     if (c2 >= hi and d_a > 0.0) or (c2 <= lo and d_a < 0.0):
