@@ -8,29 +8,30 @@ rosbag2_bagfile_information:
     output_rate: '25.0'
     package_version: 0.1.0
     parameters: '{"control.amplitude_gain": 100.0, "control.amplitude_setpoint": 0.4,
-      "control.filter_bandwidth": 200.0, "control.mode": "open_loop", "control.quadrature_gain":
-      800.0, "defects.damping_angle": 0.0, "defects.damping_mismatch": 0.0, "defects.density_amplitude":
-      0.0, "defects.density_angle": 0.0, "defects.gap_amplitude": 0.0, "defects.gap_angle":
-      0.0, "defects.stiffness_amplitude": 0.0, "defects.stiffness_angle": 0.0, "electrodes.coverage":
-      1.0, "electrostatics.model": "exact", "environment.reference_temperature": 300.0,
-      "environment.temperature": 300.0, "excitation.ac_voltage": 1.8, "excitation.dc_voltage":
-      10.0, "excitation.detuning": -0.00065, "excitation.detuning_mode": "tongue_center",
-      "excitation.isotropic_pump": false, "excitation.trim_voltages": [0.0, 0.0, 0.0,
-      0.0], "excitation.voltage_noise_density": 0.0, "frame_id": "imu_link", "geometry.gap":
-      2.7e-07, "geometry.height": 4e-05, "geometry.inner_radius": 0.00021, "geometry.outer_radius":
-      0.00042, "imu.angular_velocity_variance": 0.0, "imu.unmeasured_axis_variance":
-      1000000.0, "initial.amplitude": 0.05, "initial.pattern_angle": 0.0, "integration.max_step":
-      0.00025, "material.density": 2329.0, "material.poisson_ratio": 0.266, "material.youngs_modulus":
-      170000000000.0, "material.youngs_modulus_tc": -6e-05, "noise.angle_random_walk":
-      0.0, "noise.bias_instability": 0.0, "noise.rate_random_walk": 0.0, "noise.readout":
-      false, "noise.thermomechanical": false, "publish_rate": 25.0, "rate_input.max_rate":
-      100.0, "rate_input.profile": "constant:1", "rate_input.source": "profile", "rate_input.timeout":
-      0.5, "rate_input.type": "vector3_stamped", "readout.adc_bits": 16, "readout.adc_full_scale":
-      5e-05, "readout.adc_sample_rate": 20000000.0, "readout.bandwidth": 100.0, "readout.bias_voltage":
-      10.0, "readout.current_noise_density": 2e-12, "readout.output_range": 100.0,
-      "recording.enabled": false, "recording.path": "", "resonator.mode_number": 3,
-      "resonator.quality_factor": 68230.0, "resonator.quality_factor_tc": -0.0033333333333333335,
-      "resonator_topics_rate": 100.0, "seed": 0, "time.max_jump": 0.1}'
+      "control.damping_compensation": false, "control.filter_bandwidth": 200.0, "control.identification_rate":
+      1.0, "control.mode": "open_loop", "control.quadrature_gain": 800.0, "defects.damping_angle":
+      0.0, "defects.damping_mismatch": 0.0, "defects.density_amplitude": 0.0, "defects.density_angle":
+      0.0, "defects.gap_amplitude": 0.0, "defects.gap_angle": 0.0, "defects.stiffness_amplitude":
+      0.0, "defects.stiffness_angle": 0.0, "electrodes.coverage": 1.0, "electrostatics.model":
+      "exact", "environment.reference_temperature": 300.0, "environment.temperature":
+      300.0, "excitation.ac_voltage": 1.8, "excitation.dc_voltage": 10.0, "excitation.detuning":
+      -0.00065, "excitation.detuning_mode": "tongue_center", "excitation.isotropic_pump":
+      false, "excitation.trim_voltages": [0.0, 0.0, 0.0, 0.0], "excitation.voltage_noise_density":
+      0.0, "frame_id": "imu_link", "geometry.gap": 2.7e-07, "geometry.height": 4e-05,
+      "geometry.inner_radius": 0.00021, "geometry.outer_radius": 0.00042, "imu.angular_velocity_variance":
+      0.0, "imu.unmeasured_axis_variance": 1000000.0, "initial.amplitude": 0.05, "initial.pattern_angle":
+      0.0, "integration.max_step": 0.00025, "material.density": 2329.0, "material.poisson_ratio":
+      0.266, "material.youngs_modulus": 170000000000.0, "material.youngs_modulus_tc":
+      -6e-05, "noise.angle_random_walk": 0.0, "noise.bias_instability": 0.0, "noise.rate_random_walk":
+      0.0, "noise.readout": false, "noise.thermomechanical": false, "publish_rate":
+      25.0, "rate_input.max_rate": 100.0, "rate_input.profile": "constant:1", "rate_input.source":
+      "profile", "rate_input.timeout": 0.5, "rate_input.type": "vector3_stamped",
+      "readout.adc_bits": 16, "readout.adc_full_scale": 5e-05, "readout.adc_sample_rate":
+      20000000.0, "readout.bandwidth": 100.0, "readout.bias_voltage": 10.0, "readout.current_noise_density":
+      2e-12, "readout.output_range": 100.0, "recording.enabled": false, "recording.path":
+      "", "resonator.mode_number": 3, "resonator.quality_factor": 68230.0, "resonator.quality_factor_tc":
+      -0.0033333333333333335, "resonator_topics_rate": 100.0, "seed": 0, "time.max_jump":
+      0.1}'
     rate_profile: constant:1
     seed: '0'
   duration:
