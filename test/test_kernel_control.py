@@ -12,6 +12,7 @@ import warnings
 import numpy as np
 import pytest
 
+from mrig_sim.dynamics.control import LOOP_STATES
 from mrig_sim.dynamics.model import GyroModel
 from mrig_sim.dynamics.orbital import rim_amplitude
 from mrig_sim.dynamics.stepper import SlowFlowStepper
@@ -26,6 +27,8 @@ TRIMS = {"excitation.trim_voltages": [0.0, 1.2, 0.0, -0.3]}
 NOISE_OFF = {"noise.thermomechanical": False, "noise.readout": False}
 VOLTAGE = {"excitation.voltage_noise_density": 1e-4}
 WA = {"control.mode": "whole_angle", "initial.amplitude": 0.4}
+COMP = {"control.damping_compensation": True, "control.identification_rate": 50.0,
+        "defects.damping_mismatch": 1e-2, "defects.damping_angle": 0.3}
 CASES = {
     "exact-noise": {},
     "exact-off": NOISE_OFF,
@@ -42,6 +45,11 @@ CASES = {
     # the reference path; seen, not investigated here): contact under the loops, same bits
     "quartic-windup-contact": {"electrostatics.model": "quartic", "initial.amplitude": 0.05},
     "amplitude-loop-only": {"control.quadrature_gain": 0.0, **DEFECTS},
+    # damping compensation (docs/model.md 17.8): the identification states z_0, z_c, z_s and
+    # the pumped 2n coupling; gamma raised so that they move well within the 0.4 s run
+    "exact-compensation": {**COMP, **NOISE_OFF},
+    "exact-compensation-noise-defects": {**COMP, **DEFECTS, **VOLTAGE},
+    "quartic-compensation-noise": {"electrostatics.model": "quartic", **COMP},
 }
 
 
@@ -84,11 +92,21 @@ def test_controlled_kernel_bit_identical_to_reference(case):
         assert ker_sat >= 3
     # the loops act: u_A moved off its power-on value
     assert ker_loop[-1, 2] != ker_loop[0, 2]
+    law = GyroModel.from_parameters(ParameterSet({**WA, **CASES[case]})).control
+    assert ker_loop.shape[1] == LOOP_STATES
+    if "compensation" in case:      # the identification left its power-on (u_A*, 0, 0)
+        assert np.all(ker_loop[-1, 5:] != 0.0)      # and the compensation acts
+        assert abs(law.compensation_command(ker[-1], ker_loop[-1])) > 0.0
+    else:                           # off: the identification states stand still
+        assert np.all(ker_loop[:, 4:] == ker_loop[0, 4:])
+        assert law.compensation_command(ker[-1], ker_loop[-1]) == 0.0
 
 
-@pytest.mark.parametrize("model", ["quartic", "exact"])
-def test_controlled_overrun_and_contact_match_reference(model):
-    gyro = GyroModel.from_parameters(ParameterSet({"electrostatics.model": model, **WA}))
+@pytest.mark.parametrize("model, extra", [("quartic", {}), ("exact", {}), ("exact", COMP)],
+                         ids=["quartic", "exact", "exact-compensation"])
+def test_controlled_overrun_and_contact_match_reference(model, extra):
+    gyro = GyroModel.from_parameters(ParameterSet({"electrostatics.model": model, **WA,
+                                                   **extra}))
     x0 = gyro.initial_state()
     out = {}
     for use in (False, True):
@@ -120,8 +138,9 @@ def test_whole_angle_runs_the_kernel_without_warning():
 
 
 @pytest.mark.parametrize("extra", [{}, {"electrostatics.model": "quartic", **DEFECTS, **VOLTAGE},
-                                   {"initial.amplitude": 0.05, **TRIMS}],
-                         ids=["default-noise", "quartic-defects-voltage", "exact-trims-windup"])
+                                   {"initial.amplitude": 0.05, **TRIMS}, COMP],
+                         ids=["default-noise", "quartic-defects-voltage", "exact-trims-windup",
+                              "exact-compensation"])
 def test_controlled_batch_run_in_one_call_is_simulate_bit_for_bit(extra):
     from mrig_sim.sensor.batch_kernel import integrate_run
     from mrig_sim.sensor.profiles import parse_profile
@@ -135,8 +154,9 @@ def test_controlled_batch_run_in_one_call_is_simulate_bit_for_bit(extra):
     assert np.array_equal(sim.state, fast.state)
     assert fast.status == "ok" and fast.substeps > 0
     # the loops really ran: the open-loop run of the same parameters differs
-    open_loop = integrate_run({"seed": 11, **WA, **extra, "control.mode": "open_loop"}, profile, 0.2,
-                              300.0)
+    off = {k: v for k, v in extra.items() if not k.startswith("control.")}
+    open_loop = integrate_run({"seed": 11, **WA, **off, "control.mode": "open_loop"}, profile,
+                              0.2, 300.0)
     assert not np.array_equal(open_loop.state, fast.state)
 
 

@@ -14,7 +14,8 @@ coefficient vector (no Python objects, so a parameter change is new data, never 
   at the marked call site in :func:`flow_rhs` with its coefficients appended to the packed
   vector (:func:`pack_flow`); nothing else in the kernel changes (docs/model.md section 8.3).
   A term with a state of its own (an integrator of a loop) extends the state the kernel
-  carries in the same place: :func:`controlled_flow_rhs` (the whole-angle loops, 8 states).
+  carries in the same place: :func:`controlled_flow_rhs` (the whole-angle loops,
+  :data:`CONTROLLED_STATES` = 4 + ``control.LOOP_STATES`` components as one array).
 
 Packed vector (:func:`pack_flow`): ``[kind, body...]`` with kind 0 (quartic: lin 4x4, cor 4x4,
 cub 4x20, row-major) or 1 (exact: the layout of
@@ -30,7 +31,7 @@ import math
 import numba
 import numpy as np
 
-from .control import control_rhs
+from .control import LOOP_STATES, control_derivatives
 from .exact_electrostatics import exact_flow_rhs
 
 #: relative size below which a coefficient is quadrature round-off of an exact zero
@@ -42,6 +43,8 @@ _MONO = np.array([(i, j, k) for i in range(4) for j in range(i, 4) for k in rang
                  dtype=np.int64)
 #: central-difference step of the exact model's Jacobian (as SlowFlow.jacobian)
 JACOBIAN_STEP = 1e-6
+#: components of the controlled kernel's state: the slow state (a, m, b, n) and the loop states
+CONTROLLED_STATES = 4 + LOOP_STATES
 
 
 def cleaned(arr: np.ndarray) -> np.ndarray:
@@ -115,20 +118,20 @@ def flow_rhs(x0: float, x1: float, x2: float, x3: float, rate: float,
 
 
 @numba.njit(cache=True, fastmath=False)
-def controlled_flow_rhs(x0: float, x1: float, x2: float, x3: float, c0: float, c1: float,
-                        c2: float, c3: float, rate: float, coef: np.ndarray,
-                        law: np.ndarray) -> tuple[float, float, float, float,
-                                                  float, float, float, float]:
-    """The 8-state field [1/s] of the slow flow plus the whole-angle loops: ``x`` = (a, m, b,
-    n), loop states ``c`` = (r_f, q_f, u_A, u_Q), ``law`` the packed array of
-    :attr:`mrig_sim.dynamics.control.ControlLaw.packed`.  The one place where the kernel adds
-    the loops (terms with a state of their own extend the state here): ``flow_rhs + the
-    actuators' part of control_rhs`` for the slow state (the sum in the order of the
-    reference's :func:`~mrig_sim.dynamics.control.controlled_rhs`, so the same bits), and the
-    loop states' derivatives."""
-    d0, d1, d2, d3 = flow_rhs(x0, x1, x2, x3, rate, coef)
-    e0, e1, e2, e3, h0, h1, h2, h3 = control_rhs(x0, x1, x2, x3, c0, c1, c2, c3, law)
-    return d0 + e0, d1 + e1, d2 + e2, d3 + e3, h0, h1, h2, h3
+def controlled_flow_rhs(y: np.ndarray, rate: float, coef: np.ndarray, law: np.ndarray,
+                        out: np.ndarray) -> None:
+    """The field [1/s] of the slow flow plus the whole-angle loops, written into ``out``:
+    ``y`` = (a, m, b, n, loop states) (:data:`CONTROLLED_STATES` components; the loop states
+    those of :func:`~mrig_sim.dynamics.control.control_derivatives`), ``law`` the packed
+    array of :attr:`mrig_sim.dynamics.control.ControlLaw.packed`.  The one place where the
+    kernel adds the loops (terms with a state of their own extend the loop states in
+    ``control_derivatives`` and :data:`~mrig_sim.dynamics.control.LOOP_STATES`; nothing here
+    names them): ``flow_rhs + the actuators' part`` for the slow state (the sum in the order
+    of the reference's :func:`~mrig_sim.dynamics.control.controlled_rhs`, so the same bits),
+    and the loop states' derivatives.  ``out`` must not be ``y``."""
+    d0, d1, d2, d3 = flow_rhs(y[0], y[1], y[2], y[3], rate, coef)
+    e0, e1, e2, e3 = control_derivatives(y[0], y[1], y[2], y[3], y[4:], law, out[4:])
+    out[0], out[1], out[2], out[3] = d0 + e0, d1 + e1, d2 + e2, d3 + e3
 
 
 @numba.njit(cache=True, fastmath=False)
