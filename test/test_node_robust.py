@@ -199,6 +199,36 @@ def test_model_that_cannot_be_built_is_rejected_or_reported(tmp_path):
         assert run.proc.alive()
 
 
+def test_structure_change_to_an_invalid_model_is_reverted_without_tick_errors(tmp_path):
+    """The seeded fuzz's outer radius 0.0866 m at W = 61 V with voltage noise: the tongue
+    centre resolves to sigma1 = -0.55, outside the excitation.detuning range.  The structure
+    change is answered 'pending', the rebuild refuses the model (ERROR naming
+    excitation.dc_voltage and the range), the value is reverted and the node keeps
+    publishing with no exception in a tick.  Before the fix the model was built, and its
+    voltage-noise field (an Excitation holding the resolved detuning, validated against the
+    user range) raised 'excitation.detuning out of range' in every tick: the change was never
+    applied nor reverted, the rebuild was re-submitted each tick."""
+    values = {"publish_rate": 50.0, "excitation.dc_voltage": 61.18,
+              "excitation.voltage_noise_density": 1e-4}
+    with RunningNode(tmp_path, values, topics=("imu", "diagnostics")) as run:
+        probe = run.probe
+        assert probe.wait_for("imu", 5, 10.0)
+        assert probe.set({"geometry.outer_radius": 0.0866})[0].successful     # pending
+        level, message, _ = probe.wait_diagnostics(
+            lambda lv, m, kv: lv == "ERROR" and "geometry.outer_radius" in m, 30.0)
+        assert "reverted" in message and "excitation.dc_voltage" in message, message
+        assert "[-0.1, 0.1]" in message, message
+        assert probe.get(["geometry.outer_radius"]) == [420e-6]
+        assert probe.wait_for("imu", 25, 10.0)
+        kv = probe.wait_diagnostics(lambda lv, m, kv: kv.get("pending parameter change")
+                                    == "none" and kv.get("rebuild in progress") == "false",
+                                    10.0)[2]
+        assert kv["status"] == "ok" and kv["model rebuilds"] == "0", kv
+        assert run.proc.alive()
+    out = run.output()
+    assert "_on_step failed" not in out and "Traceback" not in out, out[-3000:]
+
+
 def _children(pid: int) -> list[int]:
     out = []
     for task in os.listdir(f"/proc/{pid}/task"):

@@ -28,6 +28,24 @@ from .slow_flow import SlowFlow, rest_growth_rate
 from .system import ModalSystem
 
 
+def check_resolved_detuning(detuning: float, mode: str) -> None:
+    """Refuse a pump detuning sigma1 [1] outside the schema's ``excitation.detuning`` range
+    (the averaged slow flow treats sigma1 as a small parameter): in ``tongue_center``
+    mode sigma1 is resolved from the electrostatic softening e P0 / k, which a geometry or
+    voltage change can push far beyond it (e.g. outer radius 87 mm at W = 61 V: -0.55, the
+    disk then pulls into contact).  Raises ParameterError naming the parameters."""
+    from mrig_sim.params.errors import ParameterError  # noqa: PLC0415
+    from mrig_sim.params.schema import SPECS_BY_NAME  # noqa: PLC0415
+
+    spec = SPECS_BY_NAME["excitation.detuning"]
+    if mode == "tongue_center" and not spec.minimum <= detuning <= spec.maximum:
+        raise ParameterError(
+            f"excitation.dc_voltage: the electrostatic softening puts the tongue centre "
+            f"(excitation.detuning_mode 'tongue_center') at sigma1 = {detuning:.3g}, outside "
+            f"the averaged model's excitation.detuning range {spec.range_text()}; lower "
+            f"excitation.dc_voltage or shrink the disk (geometry.*)")
+
+
 @dataclass(frozen=True)
 class GyroModel:
     """Everything derived from one parameter set (immutable; build a new one to change)."""
@@ -53,6 +71,7 @@ class GyroModel:
         coeffs = modal_coefficients(basis, config.quality_factor, config.excitation,
                                     config.defects, config.electrode_coverage,
                                     config.electrostatics_model)
+        check_resolved_detuning(coeffs.detuning, config.excitation.detuning_mode)
         system = ModalSystem.from_coefficients(coeffs)
         # second-order scale factor of the pumped disk on the slow flow's Coriolis term
         # (docs/model.md section 7; cached per parameter set, shared with the prediction)

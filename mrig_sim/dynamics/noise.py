@@ -234,19 +234,21 @@ def voltage_sensitivity(model, eps: float = 1e-3) -> SlowFlow:
     The slow flow depends on W only through the V^2 harmonics P0, P1 (quadratic in W), so the
     central difference of two re-averaged flows at W +- eps is exact up to round-off
     (forward difference when W < eps).  The pump detuning is held (the drive PLL does not
-    follow fast voltage noise).
+    follow fast voltage noise); the group trims and the pump mode are kept (the noise is on
+    the common W, every group at W + dW + trim_g).  The shifted excitations are derived values
+    (:meth:`~mrig_sim.resonator.parameters.Excitation.derived`): W + eps may pass the top of
+    the voltage range and the resolved tongue-centre detuning is not a user's ``fixed`` one.
     """
     from dataclasses import replace  # noqa: PLC0415
 
-    from mrig_sim.resonator.parameters import Excitation  # noqa: PLC0415
     from mrig_sim.resonator.reduction import modal_coefficients  # noqa: PLC0415
 
     cfg, coeffs = model.config, model.coefficients
     w = cfg.excitation.dc_voltage
 
     def flow_at(volts: float) -> SlowFlow:
-        exc = Excitation(dc_voltage=volts, ac_voltage=cfg.excitation.ac_voltage,
-                         detuning=coeffs.detuning, detuning_mode="fixed")
+        exc = cfg.excitation.derived(dc_voltage=volts, detuning=coeffs.detuning,
+                                     detuning_mode="fixed")
         c = modal_coefficients(model.basis, cfg.quality_factor, exc, cfg.defects,
                                cfg.electrode_coverage, cfg.electrostatics_model)
         return SlowFlow.from_system(ModalSystem.from_coefficients(c))

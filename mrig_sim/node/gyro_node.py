@@ -391,7 +391,7 @@ class GyroNode(TickDriver, RateSubscription, ParameterRules, Node):
             self._last_rebuild_ticks = (self._rebuild_submit_ns, self._tick_ns)
             self._rebuilds += 1
             self._rebuild_error = ""
-            self._commit(params, model)
+            self._safe_commit(params, model)
         target = self._target
         if target is self._applied:
             return
@@ -412,7 +412,16 @@ class GyroNode(TickDriver, RateSubscription, ParameterRules, Node):
             except Exception as exc:  # noqa: BLE001  (ParameterError, pull-in ValueError, ...)
                 self._rebuild_failed(target, exc)
                 return
-        self._commit(target, model)
+        self._safe_commit(target, model)
+
+    def _safe_commit(self, new: ParameterSet, model) -> None:
+        """:meth:`_commit`; a failure in it (``GyroCore.apply`` builds what can fail before
+        it changes anything) reverts the change like a failed rebuild, instead of raising in
+        the tick and retrying it every tick."""
+        try:
+            self._commit(new, model)
+        except Exception as exc:  # noqa: BLE001  (ParameterError, ValueError, ...)
+            self._rebuild_failed(new, exc)
 
     def _commit(self, new: ParameterSet, model) -> None:
         old = self._applied

@@ -70,6 +70,17 @@ class Excitation:
         _validate(self, "excitation")
         check_group_voltages(self.dc_voltage, self.trim_voltages)
 
+    def derived(self, **changes: object) -> Excitation:
+        """This excitation with ``changes`` that are derived values, not user input, so not
+        checked against the schema's ranges (e.g. a resolved tongue-centre detuning held as
+        ``fixed``, or W +- a difference step at the top of the voltage range)."""
+        out = object.__new__(Excitation)
+        for f in fields(self):
+            object.__setattr__(out, f.name, changes.pop(f.name, getattr(self, f.name)))
+        if changes:
+            raise TypeError(f"Excitation has no field(s) {sorted(changes)}")
+        return out
+
 
 @dataclass(frozen=True)
 class Defects:

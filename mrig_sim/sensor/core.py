@@ -138,17 +138,19 @@ class GyroCore:
                                float(self._params["noise.rate_random_walk"]),
                                np.random.default_rng([seed, BIAS_STREAM]))
 
-    def _configure_noise(self) -> None:
-        """Diffusion of the SDE and the pick-off chain for the current parameters/model."""
+    def _configure_noise(self, voltage_flow=None) -> None:
+        """Diffusion of the SDE and the pick-off chain for the current parameters/model
+        (``voltage_flow``: the model's voltage sensitivity if already built)."""
         self._bias.configure(float(self._params["noise.bias_instability"]),
                              float(self._params["noise.rate_random_walk"]))
         self._diffusion = thermal_diffusion(self._model, self._params)
         self._stepper.set_diffusion(self._diffusion, self._thermal_rng)
         v_n = float(self._params["excitation.voltage_noise_density"])
         # white one-sided density v_n: <dW(t) dW(t')> = (v_n^2 / 2) delta(t - t')
-        self._stepper.set_multiplicative(
-            voltage_sensitivity(self._model) if v_n > 0.0 else None, v_n / math.sqrt(2.0),
-            self._voltage_rng)
+        if v_n > 0.0 and voltage_flow is None:
+            voltage_flow = voltage_sensitivity(self._model)
+        self._stepper.set_multiplicative(voltage_flow if v_n > 0.0 else None,
+                                         v_n / math.sqrt(2.0), self._voltage_rng)
         coeffs = self._model.coefficients
         self._pickoff = PickoffChain.from_parameters(self._params, coeffs.omega,
                                                      self._model.system.nu,
@@ -238,6 +240,10 @@ class GyroCore:
     def apply(self, new: ParameterSet, model: GyroModel | None = None) -> None:
         """Swap in ``new`` (and its prepared ``model``) between two steps."""
         model = model if model is not None else self.prepare(new)
+        # what can still fail is built before anything changes (a failed apply leaves the
+        # core as it was)
+        voltage_flow = (voltage_sensitivity(model)
+                        if float(new["excitation.voltage_noise_density"]) > 0.0 else None)
         old = self._params
         self._params, self._model = new, model
         self._stepper.set_flow(model.flow)
@@ -248,7 +254,7 @@ class GyroCore:
         if new["seed"] != old["seed"]:
             self._seed_generators()
             self._channel_noise = ChannelNoise(self._pickoff, self._readout_rng)
-        self._configure_noise()
+        self._configure_noise(voltage_flow)
 
     # -- running -----------------------------------------------------------------------------
     def reset(self) -> None:
