@@ -68,20 +68,23 @@ LOOP_STATES = 7
 
 
 @njit(cache=True)
-def control_derivatives(x0, x1, x2, x3, c, p, dc):
+def control_derivatives(y, p, out):
     """The control law: added slow-flow derivatives and loop-state derivatives [1/s].
 
-    ``x`` = (a, m, b, n); ``c`` the (LOOP_STATES,) array of loop states (r_f, q_f, u_A, u_Q,
-    z_0, z_c, z_s): filtered major semi-axis and quadrature [gap fraction], pump command [1],
-    quadrature command [V^2], the damping identification's fit of the required pump command
-    [1]; ``p`` the packed array of :meth:`ControlLaw.packed`.  Writes the loop states'
-    derivatives into ``dc`` (LOOP_STATES,; not ``c`` itself) and returns (dx0, .., dx3).
+    ``y`` (4 + LOOP_STATES,): the slow state x = (a, m, b, n), then the loop states (r_f,
+    q_f, u_A, u_Q, z_0, z_c, z_s): filtered major semi-axis and quadrature [gap fraction],
+    pump command [1], quadrature command [V^2], the damping identification's fit of the
+    required pump command [1]; ``p`` the packed array of :meth:`ControlLaw.packed`.  Writes
+    the loop states' derivatives into ``out[4:]`` (``out`` not ``y``; ``out[:4]`` untouched)
+    and returns the actuators' (dx0, .., dx3).  One array, no slices: the kernel's RK4 stage
+    arrays are passed as they are.
     The ONE PLACE of the law: a new loop state is a new entry of ``c``/``dc`` here, in
     :data:`LOOP_STATES` and in :meth:`ControlLaw.initial_loop_state`; the kernel, the stepper
     and the batch runs carry ``4 + LOOP_STATES`` components without naming them.
     Plain arithmetic only (numba-compatible, no Python objects, no allocation).
     """
-    c0, c1, c2, c3, c4, c5, c6 = c[0], c[1], c[2], c[3], c[4], c[5], c[6]
+    x0, x1, x2, x3 = y[0], y[1], y[2], y[3]
+    c0, c1, c2, c3, c4, c5, c6 = y[4], y[5], y[6], y[7], y[8], y[9], y[10]
     ar = 0.5 * (x0 + x3)
     ai = 0.5 * (x2 - x1)
     br = 0.5 * (x0 - x3)
@@ -161,8 +164,8 @@ def control_derivatives(x0, x1, x2, x3, c, p, dc):
     d_q = -p[P_KQ] * c1 * p[P_QUAD_ON]
     if (c3 >= qmax and d_q > 0.0) or (c3 <= -qmax and d_q < 0.0):
         d_q = 0.0
-    dc[0], dc[1], dc[2], dc[3] = wf * (r - c0), wf * (q - c1), d_a, d_q
-    dc[4], dc[5], dc[6] = err, 2.0 * err * cos2, 2.0 * err * sin2
+    out[4], out[5], out[6], out[7] = wf * (r - c0), wf * (q - c1), d_a, d_q
+    out[8], out[9], out[10] = err, 2.0 * err * cos2, 2.0 * err * sin2
     return d0, d1, d2, d3
 
 
@@ -170,13 +173,12 @@ def control_rhs(*args) -> tuple[float, ...]:
     """``(x0..x3, c_0..c_{LOOP_STATES-1}, p) -> (dx0..dx3, dc_0..)`` [1/s]: the control law of
     :func:`control_derivatives` as a tuple of floats (design, validation and the full fast
     ODE; the integrators call :func:`control_derivatives` itself)."""
-    x, p = args[:4], args[-1]
-    c = np.array(args[4:-1], dtype=float)
-    if c.shape != (LOOP_STATES,):
-        raise ValueError(f"control_rhs: {LOOP_STATES} loop states expected, got {c.size}")
-    dc = np.empty(LOOP_STATES)
-    d = control_derivatives(float(x[0]), float(x[1]), float(x[2]), float(x[3]), c, p, dc)
-    return tuple(d) + tuple(dc.tolist())
+    y = np.array(args[:-1], dtype=float)
+    if y.shape != (4 + LOOP_STATES,):
+        raise ValueError(f"control_rhs: 4 + {LOOP_STATES} states expected, got {y.size}")
+    out = np.empty(4 + LOOP_STATES)
+    d = control_derivatives(y, args[-1], out)
+    return tuple(d) + tuple(out[4:].tolist())
 
 
 
@@ -211,14 +213,14 @@ def controlled_rhs(flow_rhs, law: ControlLaw):
     reference stepper calls the control law."""
     packed = law.packed
     ctrl = control_derivatives
-    c, dc = np.empty(LOOP_STATES), np.empty(LOOP_STATES)
+    y, out = np.empty(4 + LOOP_STATES), np.empty(4 + LOOP_STATES)
 
     def rhs(*args):
         x0, x1, x2, x3 = args[:4]
-        c[:] = args[4:-1]
+        y[:] = args[:-1]
         d0, d1, d2, d3 = flow_rhs(x0, x1, x2, x3, args[-1])
-        e0, e1, e2, e3 = ctrl(x0, x1, x2, x3, c, packed, dc)
-        return (d0 + e0, d1 + e1, d2 + e2, d3 + e3, *dc.tolist())
+        e0, e1, e2, e3 = ctrl(y, packed, out)
+        return (d0 + e0, d1 + e1, d2 + e2, d3 + e3, *out[4:].tolist())
 
     return rhs
 

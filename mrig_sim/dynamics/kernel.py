@@ -209,14 +209,14 @@ def run_substeps(x, cache, counters, coef, gcoef, count, h, skipped, dt, rate, r
     return int(counters[4])
 
 
-@numba.njit(cache=True, fastmath=False)
+@numba.njit(cache=True, fastmath=False, inline="always")
 def _rk4_controlled(y, h, r0, slope, coef, law, work):
     """One RK4 sub-step of :func:`~mrig_sim.dynamics.terms.controlled_flow_rhs` from ``y``
     (:data:`~mrig_sim.dynamics.terms.CONTROLLED_STATES` components), base rate r0 + slope t;
     the arithmetic of the reference's :func:`~mrig_sim.dynamics.control.controlled_substep`
     component by component.  ``work`` (6, len(y)): rows 0-3 the stages, 4 the stage state;
     the new state is written to row 5."""
-    n = y.shape[0]
+    n = CONTROLLED_STATES            # a compile-time constant: the loops unroll
     hh = 0.5 * h
     rm, r1 = r0 + slope * hh, r0 + slope * h
     k0, k1, k2, k3, ys, out = work[0], work[1], work[2], work[3], work[4], work[5]

@@ -117,7 +117,7 @@ def flow_rhs(x0: float, x1: float, x2: float, x3: float, rate: float,
     return d0, d1, d2, d3
 
 
-@numba.njit(cache=True, fastmath=False)
+@numba.njit(cache=True, fastmath=False, inline="always")
 def controlled_flow_rhs(y: np.ndarray, rate: float, coef: np.ndarray, law: np.ndarray,
                         out: np.ndarray) -> None:
     """The field [1/s] of the slow flow plus the whole-angle loops, written into ``out``:
@@ -130,7 +130,7 @@ def controlled_flow_rhs(y: np.ndarray, rate: float, coef: np.ndarray, law: np.nd
     of the reference's :func:`~mrig_sim.dynamics.control.controlled_rhs`, so the same bits),
     and the loop states' derivatives.  ``out`` must not be ``y``."""
     d0, d1, d2, d3 = flow_rhs(y[0], y[1], y[2], y[3], rate, coef)
-    e0, e1, e2, e3 = control_derivatives(y[0], y[1], y[2], y[3], y[4:], law, out[4:])
+    e0, e1, e2, e3 = control_derivatives(y, law, out)
     out[0], out[1], out[2], out[3] = d0 + e0, d1 + e1, d2 + e2, d3 + e3
 
 
