@@ -27,9 +27,10 @@ loop needs, whose 2-theta part is the damping anisotropy; its drift is cancelled
 2n-harmonic coupling (meander coefficients ``c_g + (e_c, e_s, -e_c, -e_s)``) placed at 45 deg
 (modal) to the pattern.  The identification states stay constant with compensation off.
 
-:func:`control_derivatives` is the whole control law as one pure numba function of floats and
-float arrays (the loop states as one array of :data:`LOOP_STATES`, so the compiled kernel,
-the stepper and the batch runs carry ``4 + LOOP_STATES`` components without naming them);
+:func:`control_derivatives` is the whole control law as one pure numba function of float
+arrays (the slow state and the :data:`LOOP_STATES` loop states as one array, so the compiled
+kernel, the stepper and the batch runs carry ``4 + LOOP_STATES`` components without naming
+them);
 the compiled kernel calls it in :func:`mrig_sim.dynamics.terms.controlled_flow_rhs`, the
 pure-Python reference stepper in :func:`controlled_rhs`, design and validation code through
 the tuple form :func:`control_rhs`.
@@ -78,7 +79,7 @@ def control_derivatives(y, p, out):
     the loop states' derivatives into ``out[4:]`` (``out`` not ``y``; ``out[:4]`` untouched)
     and returns the actuators' (dx0, .., dx3).  One array, no slices: the kernel's RK4 stage
     arrays are passed as they are.
-    The ONE PLACE of the law: a new loop state is a new entry of ``c``/``dc`` here, in
+    The ONE PLACE of the law: a new loop state is a new entry of ``y``/``out`` here, in
     :data:`LOOP_STATES` and in :meth:`ControlLaw.initial_loop_state`; the kernel, the stepper
     and the batch runs carry ``4 + LOOP_STATES`` components without naming them.
     Plain arithmetic only (numba-compatible, no Python objects, no allocation).
