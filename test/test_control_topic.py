@@ -28,6 +28,10 @@ WHOLE_ANGLE = {"control.mode": "whole_angle", "noise.thermomechanical": False,
                "noise.readout": False, "excitation.trim_voltages": TRIMS}
 
 
+DAMPING_FIELDS = ("damping_mismatch_identified", "damping_axis_identified",
+                  "damping_compensation_u_d", "saturated_damping_compensation")
+
+
 def _value(row, name: str) -> float:
     return row[CONTROL_INDEX[name]]
 
@@ -40,7 +44,7 @@ def test_open_loop_row_has_zero_loop_states_and_the_static_voltages():
     assert _value(row, "mode") == 0.0
     for name in ("amplitude_setpoint", "amplitude_filtered", "amplitude_error",
                  "quadrature_filtered", "pump_command_u_a", "quadrature_command_u_q",
-                 "saturated_amplitude", "saturated_quadrature"):
+                 "saturated_amplitude", "saturated_quadrature", *DAMPING_FIELDS):
         assert _value(row, name) == 0.0, name
     w, dw = float(core.params["excitation.dc_voltage"]), float(core.params["excitation.ac_voltage"])
     for g in range(4):
@@ -74,6 +78,26 @@ def test_whole_angle_row_holds_the_setpoint_and_matches_the_loop_state():
         st["group_meander_amplitudes_v"]
     assert _value(row, "saturated_amplitude") == _value(row, "saturated_quadrature") == 0.0
     assert [_value(row, f"trim_voltage_g{g}") for g in range(4)] == TRIMS
+
+
+def test_damping_compensation_fields_are_the_diagnostics_values():
+    # control.damping_compensation (docs/model.md 17.8): the identified delta, its axis and the
+    # command u_D on the topic are /diagnostics' values; 0 under whole_angle without it
+    comp = {**WHOLE_ANGLE, "initial.amplitude": 0.4, "control.damping_compensation": True,
+            "control.identification_rate": 50.0, "defects.damping_mismatch": 1e-2,
+            "defects.damping_angle": 0.2}
+    core = GyroCore(ParameterSet(comp))
+    for _ in range(200):                       # 1 s at 5 rad/s: the pattern turns, delta shows
+        core.advance(0.005, 5.0)
+    row = control_row(core)
+    st = core.control_state()
+    assert _value(row, "damping_mismatch_identified") == st["damping_mismatch_identified"] > 0.0
+    assert _value(row, "damping_axis_identified") == st["damping_axis_identified_rad"]
+    assert _value(row, "damping_compensation_u_d") == st["damping_compensation_command"] != 0.0
+    assert _value(row, "saturated_damping_compensation") == 0.0
+    off = GyroCore(ParameterSet(WHOLE_ANGLE))
+    off.advance(0.01, 0.5)
+    assert [_value(control_row(off), name) for name in DAMPING_FIELDS] == [0.0] * 4
 
 
 def test_saturated_loop_sets_its_flag_and_stays_finite():

@@ -9,7 +9,7 @@ and both bags record it (:mod:`mrig_sim.recording.payloads`): ``data`` holds
 written as 0). README, "The resonator/control topic", has the table.
 
 In ``open_loop`` the loop states (set-point, filtered amplitude and quadrature, commands,
-saturated flags) are 0; the group voltages are then the static ones, DC W + t_g and meander
+saturated flags, the damping compensation's identification and command) are 0; the group voltages are then the static ones, DC W + t_g and meander
 amplitude dW (what the electrodes carry without loops).
 """
 
@@ -33,6 +33,11 @@ CONTROL_FIELDS: tuple[tuple[str, str], ...] = (
     *((f"trim_voltage_g{g}", "V") for g in range(4)),
     ("split_hz", "Hz"),
     ("split_axis", "rad"),
+    # damping compensation (control.damping_compensation; docs/model.md 17.8), 0 without it
+    ("damping_mismatch_identified", "1"),
+    ("damping_axis_identified", "rad"),
+    ("damping_compensation_u_d", "1"),
+    ("saturated_damping_compensation", "0/1"),
 )
 CONTROL_NAMES: tuple[str, ...] = tuple(name for name, _ in CONTROL_FIELDS)
 #: ``layout.dim[0].label`` of the message: the field names, comma separated
@@ -80,6 +85,10 @@ def control_row(core) -> tuple[float, ...]:
                  st["quadrature_command_v2"])
         dc, ac = st["group_dc_voltages_v"], st["group_meander_amplitudes_v"]
         flags = (float("amplitude" in sat), float("quadrature" in sat))
+        damping = (st.get("damping_mismatch_identified", 0.0),
+                   st.get("damping_axis_identified_rad", 0.0),
+                   st.get("damping_compensation_command", 0.0),
+                   float("damping compensation" in sat))
     else:
         from mrig_sim.dynamics.control import group_levels  # noqa: PLC0415
 
@@ -92,8 +101,10 @@ def control_row(core) -> tuple[float, ...]:
         # without isotropic_pump)
         ac = [math.sqrt(max(v * v + c, 0.0)) - v for v, c in zip(levels, meander)]
         flags = (0.0, 0.0)
+        damping = (0.0, 0.0, 0.0, 0.0)
     split, axis = residual_split(core.model)
-    row = (MODE_CODES.get(str(st["mode"]), -1.0), *loops, *dc, *ac, *flags, *trims, split, axis)
+    row = (MODE_CODES.get(str(st["mode"]), -1.0), *loops, *dc, *ac, *flags, *trims, split, axis,
+           *damping)
     if math.isfinite(sum(row)):       # fast path: a finite sum means every value is finite
         return tuple(map(float, row))
     return tuple(_finite(v) for v in row)
