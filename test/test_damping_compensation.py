@@ -66,7 +66,8 @@ def test_compensation_cancels_lynchs_drift(delta, rate, converge):
     # ~1.7 ms late: axis bias 0.0047 rad at |eta Omega| = 2.7 rad/s, a cos 2(theta - 3 phi_d)
     # residual 2 x 0.0047 F) plus a 4-theta harmonic of 0.002 F (second order in delta);
     # for 1e-4 a constant 0.0034 F is the eta_eff - eta scale-factor term (3.4e-5 rad/s).
-    # Measured max |drift| (12 s runs) 0.0106 F (5 rad/s), 0.0104 F (-5), 0.0138 F (1e-4);
+    # Measured max |drift| (12 s runs) 0.0103 F (5 rad/s), 0.0102 F (-5), 0.0131 F (1e-4);
+    # in these runs (3 s after 5 s / 9 s of identification) 0.0192 F, 0.0161 F, 0.0131 F:
     # asserted F / 40
     model, early, final, drift, lynch = compensated_run(delta, rate, converge, 3.0)
     assert early[0] == pytest.approx(delta, rel=1e-2)
