@@ -158,3 +158,30 @@ def test_bad_values_name_the_parameter():
         ParameterSet({"control.damping_compensation": "maybe"})
     with pytest.raises(ParameterError, match=r"control\.damping_compensation"):
         GyroModel.from_parameters(ParameterSet({"control.damping_compensation": True}))
+
+
+def _gap_drift_amplitude(compensate: bool) -> float:
+    model = GyroModel.from_parameters(ParameterSet({
+        "initial.amplitude": 0.4, "control.mode": "whole_angle", "defects.gap_amplitude": 3e-5,
+        "defects.gap_angle": 0.4, "control.damping_compensation": compensate}))
+    st = SlowFlowStepper(model.flow, model.initial_state(), model.max_step)
+    st.set_control(model.control)
+    for _ in range(9000):
+        st.step(1e-3, 5.0)
+    drift = []
+    for _ in range(3000):
+        st.step(1e-3, 5.0)
+        drift.append(st.precession_rate(5.0) - model.readout_eta * 5.0)
+    return 0.5 * (max(drift) - min(drift))
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "open: the identification takes the gap harmonic's u_A(theta) ripple (docs/model.md 17.9) "
+    "for damping anisotropy (delta_hat = 86 g, axis 1.37 rad) and its compensation turns the "
+    "pattern: gap 3e-5 at 5 rad/s, measured drift amplitude 0.279 rad/s with compensation "
+    "against 0.0096 without (29x worse); gap 1e-3 locks the pattern. Fails loudly (XPASS) "
+    "once the identification separates the gap's part"))
+def test_compensation_does_not_worsen_the_gap_drift():
+    # no damping mismatch: the compensation has nothing to cancel and must not add drift
+    # (10 % margin over the uncompensated run: the loops' lag; 12 s runs, 3 s window)
+    assert _gap_drift_amplitude(True) <= 1.1 * _gap_drift_amplitude(False)
