@@ -165,9 +165,11 @@ def test_full_ode_under_the_loops_turns_the_pattern_as_the_averaged_flow(table1_
     f_g, th_g = gap_drift(types.SimpleNamespace(system=system, control=law))
     x0 = rotate_state(np.array(law.operating_point), th_g + math.pi / 4.0)
 
+    ident = (law.operating_pump, 0.0, 0.0)    # the damping identification at power-on (17.8)
+
     def qdot(u_q: float) -> float:           # d q / dt at x0 with the loops at (r, 0, u_A*, u_Q)
         f = np.array(ctl.control_rhs(*x0, law.setpoint, 0.0, law.operating_pump, u_q,
-                                     law.packed))[:4] + flow.rhs(x0, 0.0)
+                                     *ident, law.packed))[:4] + flow.rhs(x0, 0.0)
         h = 1e-6 / np.linalg.norm(f)
         return (orbital_elements(x0 + h * f).quadrature
                 - orbital_elements(x0 - h * f).quadrature) / (2.0 * h)
@@ -180,7 +182,7 @@ def test_full_ode_under_the_loops_turns_the_pattern_as_the_averaged_flow(table1_
     # settle the loops on the averaged flow (amplitude loop: ~1/(0.3 |lambda_q|) = 7000 tau;
     # the pattern moves by ~0.03 rad meanwhile), then start both from there
     q0 = qdot(0.0)
-    c0 = np.array([law.setpoint, 0.0, law.operating_pump, -q0 / (qdot(1.0) - q0)])
+    c0 = np.array([law.setpoint, 0.0, law.operating_pump, -q0 / (qdot(1.0) - q0), *ident])
     pre = solve_ivp(averaged, (0.0, 1.5e4), np.concatenate([x0, c0]), rtol=1e-11,
                     atol=1e-14, method="DOP853").y[:, -1]
     x0, c0 = pre[:4], pre[4:]

@@ -12,8 +12,9 @@ never a recompile):
   noise by Heun's scheme, the rim-maximum contact check with the refinement of a non-finite
   sub-step, and the per-tick cap ``max_substeps`` (overrun);
 * :func:`run_controlled_substeps`, :func:`integrate_controlled_step`,
-  :func:`integrate_controlled_segments`: the same under the whole-angle loops (8 states: the
-  slow state and the loop states (r_f, q_f, u_A, u_Q), the field
+  :func:`integrate_controlled_segments`: the same under the whole-angle loops
+  (:data:`~mrig_sim.dynamics.terms.CONTROLLED_STATES` components as one array: the slow state
+  and the ``control.LOOP_STATES`` loop states, the field
   :func:`~mrig_sim.dynamics.terms.controlled_flow_rhs`; the noise on the slow state; the
   reference's ``_step_controlled`` contact rule; h_max from max(rho, the loops' rho));
 * :func:`integrate_segments`: a whole run (every segment of every output interval) in one call;
@@ -41,7 +42,8 @@ import numpy as np
 from numba import types
 from numba.extending import overload
 
-from .terms import controlled_flow_rhs, flow_rhs, stiffness
+from .control import LOOP_STATES
+from .terms import CONTROLLED_STATES, controlled_flow_rhs, flow_rhs, stiffness
 
 OK, CONTACT, OVERRUN, NO_STEP = 0, 1, 2, -1
 #: sub-step bound as a fraction of 1/rho (stepper.STABILITY_FRACTION)
@@ -207,43 +209,44 @@ def run_substeps(x, cache, counters, coef, gcoef, count, h, skipped, dt, rate, r
     return int(counters[4])
 
 
-@numba.njit(cache=True, fastmath=False)
-def _rk4_controlled(x0, x1, x2, x3, c0, c1, c2, c3, h, r0, slope, coef, law):
-    """One RK4 sub-step of :func:`~mrig_sim.dynamics.terms.controlled_flow_rhs` (8 states),
-    base rate r0 + slope t; the arithmetic of the reference's
-    :func:`~mrig_sim.dynamics.control.controlled_substep`."""
+@numba.njit(cache=True, fastmath=False, inline="always")
+def _rk4_controlled(y, h, r0, slope, coef, law, work):
+    """One RK4 sub-step of :func:`~mrig_sim.dynamics.terms.controlled_flow_rhs` from ``y``
+    (:data:`~mrig_sim.dynamics.terms.CONTROLLED_STATES` components), base rate r0 + slope t;
+    the arithmetic of the reference's :func:`~mrig_sim.dynamics.control.controlled_substep`
+    component by component.  ``work`` (6, len(y)): rows 0-3 the stages, 4 the stage state;
+    the new state is written to row 5."""
+    n = CONTROLLED_STATES            # a compile-time constant: the loops unroll
     hh = 0.5 * h
     rm, r1 = r0 + slope * hh, r0 + slope * h
-    k0 = controlled_flow_rhs(x0, x1, x2, x3, c0, c1, c2, c3, r0, coef, law)
-    k1 = controlled_flow_rhs(x0 + hh * k0[0], x1 + hh * k0[1], x2 + hh * k0[2],
-                             x3 + hh * k0[3], c0 + hh * k0[4], c1 + hh * k0[5],
-                             c2 + hh * k0[6], c3 + hh * k0[7], rm, coef, law)
-    k2 = controlled_flow_rhs(x0 + hh * k1[0], x1 + hh * k1[1], x2 + hh * k1[2],
-                             x3 + hh * k1[3], c0 + hh * k1[4], c1 + hh * k1[5],
-                             c2 + hh * k1[6], c3 + hh * k1[7], rm, coef, law)
-    k3 = controlled_flow_rhs(x0 + h * k2[0], x1 + h * k2[1], x2 + h * k2[2],
-                             x3 + h * k2[3], c0 + h * k2[4], c1 + h * k2[5],
-                             c2 + h * k2[6], c3 + h * k2[7], r1, coef, law)
+    k0, k1, k2, k3, ys, out = work[0], work[1], work[2], work[3], work[4], work[5]
+    controlled_flow_rhs(y, r0, coef, law, k0)
+    for j in range(n):
+        ys[j] = y[j] + hh * k0[j]
+    controlled_flow_rhs(ys, rm, coef, law, k1)
+    for j in range(n):
+        ys[j] = y[j] + hh * k1[j]
+    controlled_flow_rhs(ys, rm, coef, law, k2)
+    for j in range(n):
+        ys[j] = y[j] + h * k2[j]
+    controlled_flow_rhs(ys, r1, coef, law, k3)
     s = h / 6.0
-    return (x0 + s * (k0[0] + 2.0 * (k1[0] + k2[0]) + k3[0]),
-            x1 + s * (k0[1] + 2.0 * (k1[1] + k2[1]) + k3[1]),
-            x2 + s * (k0[2] + 2.0 * (k1[2] + k2[2]) + k3[2]),
-            x3 + s * (k0[3] + 2.0 * (k1[3] + k2[3]) + k3[3]),
-            c0 + s * (k0[4] + 2.0 * (k1[4] + k2[4]) + k3[4]),
-            c1 + s * (k0[5] + 2.0 * (k1[5] + k2[5]) + k3[5]),
-            c2 + s * (k0[6] + 2.0 * (k1[6] + k2[6]) + k3[6]),
-            c3 + s * (k0[7] + 2.0 * (k1[7] + k2[7]) + k3[7]))
+    for j in range(n):
+        out[j] = y[j] + s * (k0[j] + 2.0 * (k1[j] + k2[j]) + k3[j])
 
 
 @numba.njit(cache=True, fastmath=False)
 def run_controlled_substeps(x, loop, cache, counters, coef, law, gcoef, count, h, skipped, dt,
                             rate, rate_end, diff_t, z, dws):
-    """:func:`run_substeps` with the whole-angle loops (``loop`` (4,) = r_f, q_f, u_A, u_Q,
-    advanced in place; ``law`` the packed control law): RK4 on the 8 states, the thermal and
-    voltage noise on the slow state after each sub-step as in the open loop, then one test
-    (the reference's ``_step_controlled``): a non-finite sum of the 8 components or the rim
+    """:func:`run_substeps` with the whole-angle loops (``loop`` (LOOP_STATES,) the loop
+    states, advanced in place; ``law`` the packed control law): RK4 on the
+    :data:`~mrig_sim.dynamics.terms.CONTROLLED_STATES` components, the thermal and voltage
+    noise on the slow state after each sub-step as in the open loop, then one test (the
+    reference's ``_step_controlled``): a non-finite sum of all components or the rim
     maximum >= 1 freezes the last finite state as contact (no refinement).  Returns the
     step's code."""
+    if loop.shape[0] != LOOP_STATES:
+        raise ValueError("run_controlled_substeps: loop must have control.LOOP_STATES entries")
     slope = (rate_end - rate) / dt
     thermal = False
     for k in range(4):
@@ -252,12 +255,16 @@ def run_controlled_substeps(x, loop, cache, counters, coef, law, gcoef, count, h
                 thermal = True
     sc = diff_t * math.sqrt(h)
     mult = gcoef.shape[0] > 0
-    x0, x1, x2, x3 = x[0], x[1], x[2], x[3]
-    c0, c1, c2, c3 = loop[0], loop[1], loop[2], loop[3]
+    n = CONTROLLED_STATES
+    work = np.empty((7, n))
+    y, yn = work[6], work[5]            # the state; the sub-step's result (_rk4_controlled)
+    y[0], y[1], y[2], y[3] = x[0], x[1], x[2], x[3]
+    for j in range(LOOP_STATES):
+        y[4 + j] = loop[j]
+    touched = False
     for i in range(count):
-        y0, y1, y2, y3, e0, e1, e2, e3 = _rk4_controlled(x0, x1, x2, x3, c0, c1, c2, c3, h,
-                                                         rate + slope * (i * h), slope, coef,
-                                                         law)
+        _rk4_controlled(y, h, rate + slope * (i * h), slope, coef, law, work)
+        y0, y1, y2, y3 = yn[0], yn[1], yn[2], yn[3]
         if thermal:          # additive SDE increment: w_j = sum_k z_k (B^T sqrt h)_kj
             w0 = z[i, 0] * sc[0, 0] + z[i, 1] * sc[1, 0] + z[i, 2] * sc[2, 0] + z[i, 3] * sc[3, 0]
             w1 = z[i, 0] * sc[0, 1] + z[i, 1] * sc[1, 1] + z[i, 2] * sc[2, 1] + z[i, 3] * sc[3, 1]
@@ -272,23 +279,28 @@ def run_controlled_substeps(x, loop, cache, counters, coef, law, gcoef, count, h
             hd = 0.5 * dw
             y0, y1 = y0 + hd * (a0 + b0), y1 + hd * (a1 + b1)
             y2, y3 = y2 + hd * (a2 + b2), y3 + hd * (a3 + b3)
-        # one test for all 8, summed left to right as the reference does
-        finite = math.isfinite(y0 + y1 + y2 + y3 + e0 + e1 + e2 + e3)
-        if not finite or not (math.hypot(y0 + y3, y2 - y1)
-                              + math.hypot(y0 - y3, y2 + y1) < 2.0):
-            if finite:
-                x0, x1, x2, x3 = y0, y1, y2, y3
-                c0, c1, c2, c3 = e0, e1, e2, e3
-            x[0], x[1], x[2], x[3] = x0, x1, x2, x3
-            loop[0], loop[1], loop[2], loop[3] = c0, c1, c2, c3
+        # one test for all components, summed as the reference does (y0 + .. + y3 + sum(loop))
+        loop_sum = 0.0
+        for j in range(4, n):
+            loop_sum += yn[j]
+        finite = math.isfinite(y0 + y1 + y2 + y3 + loop_sum)
+        contact = not finite or not (math.hypot(y0 + y3, y2 - y1)
+                                     + math.hypot(y0 - y3, y2 + y1) < 2.0)
+        if finite:
+            y[0], y[1], y[2], y[3] = y0, y1, y2, y3
+            for j in range(4, n):
+                y[j] = yn[j]
+        if contact:
             counters[0] += (i + 1) * h
             counters[1] += i + 1
             counters[4] = 1.0
-            return CONTACT
-        x0, x1, x2, x3 = y0, y1, y2, y3
-        c0, c1, c2, c3 = e0, e1, e2, e3
-    x[0], x[1], x[2], x[3] = x0, x1, x2, x3
-    loop[0], loop[1], loop[2], loop[3] = c0, c1, c2, c3
+            touched = True
+            break
+    x[0], x[1], x[2], x[3] = y[0], y[1], y[2], y[3]
+    for j in range(LOOP_STATES):
+        loop[j] = y[4 + j]
+    if touched:
+        return CONTACT
     counters[0] += dt
     counters[1] += count
     if skipped > 0.0:
@@ -367,8 +379,8 @@ def integrate_segments(x, cache, counters, coef, gcoef, max_step, seg_dt, seg_r0
 @numba.njit(cache=True, fastmath=False)
 def integrate_controlled_step(x, loop, cache, counters, coef, law, rho_floor, gcoef, max_step,
                               dt, rate, rate_end, max_substeps, diff_t, rng_t, sigma_v, rng_v):
-    """:func:`integrate_step` under the whole-angle loops: ``loop`` (4,) the loop states
-    (advanced in place), ``law`` the packed law, ``rho_floor`` [1/s] the loops' rho
+    """:func:`integrate_step` under the whole-angle loops: ``loop`` (LOOP_STATES,) the loop
+    states (advanced in place), ``law`` the packed law, ``rho_floor`` [1/s] the loops' rho
     (``ControlLaw.spectral_radius``); the normals drawn in the same order."""
     if counters[4] == 1.0 or dt == 0.0:
         counters[0] += dt

@@ -44,7 +44,7 @@ import numpy as np
 
 from . import kernel as _kernel
 
-from .control import ControlLaw, controlled_rhs, controlled_substep
+from .control import LOOP_STATES, ControlLaw, controlled_rhs, controlled_substep
 from .errors import NonFiniteInputError
 from .orbital import rim_amplitude
 from .slow_flow import MONOMIALS, SlowFlow
@@ -147,19 +147,18 @@ class SlowFlowStepper:
         self._crhs = None
         self._csub = None
         self._law_packed = _NO_FIELD
-        self._la = np.zeros(4)              # loop states (r_f, q_f, u_A, u_Q), kernel-shared
+        self._la = np.zeros(LOOP_STATES)    # loop states (control.LOOP_STATES), kernel-shared
         self._control_rho = 0.0
         self._select_path()
 
     # -- loop states and counters (arrays shared with the kernel) ----------------------------
     @property
-    def _loop(self) -> tuple[float, float, float, float]:
-        la = self._la
-        return (float(la[0]), float(la[1]), float(la[2]), float(la[3]))
+    def _loop(self) -> tuple[float, ...]:
+        return tuple(self._la.tolist())
 
     @_loop.setter
     def _loop(self, value) -> None:
-        self._la[0], self._la[1], self._la[2], self._la[3] = value
+        self._la[:] = value
 
     @property
     def time(self) -> float:
@@ -253,16 +252,17 @@ class SlowFlowStepper:
         self._cache[0] = 0.0
         self._flow = flow
         if self._control is not None:
-            self._crhs = controlled_rhs(self._rhs, self._control, flow.kernel_coefficients())
-            self._csub = controlled_substep(self._rhs, self._control,
-                                            flow.kernel_coefficients())
+            self._crhs = controlled_rhs(self._rhs, self._control)
+            self._csub = controlled_substep(self._rhs, self._control)
         self._select_path()
 
     def set_control(self, law: ControlLaw | None, loop_state: np.ndarray | None = None) -> None:
         """Whole-angle loops (:mod:`mrig_sim.dynamics.control`) or None (open loop).
 
-        ``loop_state`` (r_f, q_f, u_A, u_Q): kept when None and a law was already running,
-        else the law's power-on state at the current slow state."""
+        ``loop_state`` (``control.LOOP_STATES`` values: r_f, q_f, u_A, u_Q, z_0, z_c, z_s;
+        a shorter one is completed from the law's power-on state, e.g. (r_f, q_f, u_A, u_Q)
+        with the identification at power-on): kept when None and a law was already
+        running, else the law's power-on state at the current slow state."""
         if law is None:
             self._control, self._crhs, self._csub, self._control_rho = None, None, None, 0.0
             self._law_packed = _NO_FIELD
@@ -271,12 +271,16 @@ class SlowFlowStepper:
         if loop_state is None:
             loop_state = (self._loop if self._control is not None
                           else law.initial_loop_state(np.array(self._x)))
-        loop = tuple(float(v) for v in np.asarray(loop_state, dtype=float).reshape(4))
+        loop_state = np.asarray(loop_state, dtype=float).reshape(-1)
+        if loop_state.size < LOOP_STATES:       # the rest at the law's power-on values
+            loop_state = np.concatenate([loop_state, law.initial_loop_state(
+                np.array(self._x))[loop_state.size:]])
+        loop = tuple(float(v) for v in loop_state.reshape(LOOP_STATES))
         if not all(math.isfinite(v) for v in loop):
             raise NonFiniteInputError(f"loop state must be finite, got {loop}")
         self._control, self._loop = law, loop
-        self._crhs = controlled_rhs(self._rhs, law, self._flow.kernel_coefficients())
-        self._csub = controlled_substep(self._rhs, law, self._flow.kernel_coefficients())
+        self._crhs = controlled_rhs(self._rhs, law)
+        self._csub = controlled_substep(self._rhs, law)
         self._control_rho = law.spectral_radius(self._flow)
         self._law_packed = law.packed
         self._select_path()
@@ -288,7 +292,7 @@ class SlowFlowStepper:
 
     @property
     def loop_state(self) -> np.ndarray:
-        """(r_f, q_f, u_A, u_Q) of the loops (zeros in open loop)."""
+        """(r_f, q_f, u_A, u_Q, z_0, z_c, z_s) of the loops (zeros in open loop)."""
         return np.array(self._loop)
 
     def set_diffusion(self, diffusion: np.ndarray | None,
@@ -480,7 +484,7 @@ class SlowFlowStepper:
         if self._control is None:
             code = _kernel.run_substeps(self._xa, self._cache, counters, coef, gcoef, count, h,
                                         skipped, dt, rate, r_end, diff_t, z, dws)
-        else:           # the whole-angle loops: 8 states (kernel.run_controlled_substeps)
+        else:           # the whole-angle loops (kernel.run_controlled_substeps)
             code = _kernel.run_controlled_substeps(self._xa, self._la, self._cache, counters,
                                                    coef, self._law_packed, gcoef, count, h,
                                                    skipped, dt, rate, r_end, diff_t, z, dws)
@@ -490,8 +494,8 @@ class SlowFlowStepper:
 
     def _step_controlled(self, dt: float, rate: float, slope: float, count: int, h: float,
                          skipped: float) -> str:
-        """:meth:`step` with the whole-angle loops: RK4 on the 8 components (slow state and
-        loop states) of :func:`~mrig_sim.dynamics.control.controlled_rhs`; the additive and
+        """:meth:`step` with the whole-angle loops: RK4 on the 4 + ``control.LOOP_STATES``
+        components (slow state and loop states) of :func:`~mrig_sim.dynamics.control.controlled_rhs`; the additive and
         multiplicative noise act on the slow state as in the open loop.  A non-finite
         sub-step (outside RK4's stability region) freezes the last finite state as
         ``contact``."""
@@ -502,10 +506,9 @@ class SlowFlowStepper:
             g = mult[0]
             dws = (mult[1] * math.sqrt(h) * mult[2].standard_normal(count)).tolist()
         x0, x1, x2, x3 = self._x
-        c0, c1, c2, c3 = self._loop
+        c = self._loop
         for i in range(count):
-            y0, y1, y2, y3, *z = sub(x0, x1, x2, x3, c0, c1, c2, c3, rate + slope * (i * h),
-                                     slope, h)
+            y0, y1, y2, y3, *z = sub(x0, x1, x2, x3, *c, rate + slope * (i * h), slope, h)
             if noise is not None:
                 w = noise[i]
                 y0, y1, y2, y3 = y0 + w[0], y1 + w[1], y2 + w[2], y3 + w[3]
@@ -515,21 +518,21 @@ class SlowFlowStepper:
                 a = g(*y, 0.0)
                 b = g(*(y[j] + a[j] * dw for j in range(4)), 0.0)
                 y0, y1, y2, y3 = (y[j] + 0.5 * dw * (a[j] + b[j]) for j in range(4))
-            # one test for all 8 (a sum of finite floats that is not finite: inf/nan inside)
-            finite = math.isfinite(y0 + y1 + y2 + y3 + z[0] + z[1] + z[2] + z[3])
+            # one test for all (a sum of finite floats that is not finite: inf/nan inside)
+            finite = math.isfinite(y0 + y1 + y2 + y3 + sum(z))
             if not finite or not (math.hypot(y0 + y3, y2 - y1)
                                   + math.hypot(y0 - y3, y2 + y1) < 2.0):
                 if finite:
                     x0, x1, x2, x3 = y0, y1, y2, y3
-                    c0, c1, c2, c3 = z
-                self._x, self._loop = (x0, x1, x2, x3), (c0, c1, c2, c3)
+                    c = tuple(z)
+                self._x, self._loop = (x0, x1, x2, x3), c
                 self.time += (i + 1) * h
                 self.status = "contact"
                 self.substeps += i + 1
                 return self.status
             x0, x1, x2, x3 = y0, y1, y2, y3
-            c0, c1, c2, c3 = z
-        self._x, self._loop = (x0, x1, x2, x3), (c0, c1, c2, c3)
+            c = tuple(z)
+        self._x, self._loop = (x0, x1, x2, x3), c
         self.time += dt
         self.substeps += count
         if skipped > 0.0:
