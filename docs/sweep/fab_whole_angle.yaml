@@ -6,7 +6,7 @@
 # (fab_open, fab_balanced, fab_trim10mv, fab_whole_angle) share the seed, so run i is the same disk in each.
 runs: 500
 seed: 2027
-parameters: {excitation.dc_voltage: 10.0, excitation.ac_voltage: 4.0,
+parameters: {excitation.dc_voltage: 10.0, excitation.ac_voltage: 4.0, excitation.isotropic_pump: true,
              noise.angle_random_walk: 2.9e-6}
 vary:
   defects.density_amplitude: {dist: lognormal, mean: -10.36, sigma: 0.59}
