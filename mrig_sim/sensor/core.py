@@ -61,17 +61,18 @@ from mrig_sim.params import ParameterSet
 from mrig_sim.params.schema import SPECS_BY_NAME
 
 from .budget import check_node_budget
+from . import readout_kernel as rk
 from .datasheet_noise import BiasNoise
-from .pickoff import ChannelNoise, PickoffChain
-from .readout import DECAYED_AMPLITUDE, GyroReadout, Health, Reading, assess_health
+from .pickoff import PickoffChain
+from .readout import DECAYED_AMPLITUDE, Health, Reading, assess_health
 
 STRUCTURE_NAMES = frozenset(n for n, s in SPECS_BY_NAME.items() if s.group == "structure")
 #: floor of the reported rate variance [(rad/s)^2]
-VARIANCE_FLOOR = 1e-12
+VARIANCE_FLOOR = rk.VARIANCE_FLOOR
 #: period [s] of the refresh of the open-loop thermal-noise factor (a 4x4 eigenproblem)
-FACTOR_PERIOD = 0.5
+FACTOR_PERIOD = rk.FACTOR_PERIOD
 #: cap of the reported variances (finite in the message for any amplitude)
-MAX_VARIANCE = 1e12
+MAX_VARIANCE = rk.MAX_VARIANCE
 #: the physical noise sources off: the deterministic model (regression references, exact tests)
 PHYSICS_NOISE_OFF = {"noise.thermomechanical": False, "noise.readout": False}
 #: seed-stream index of each random source (``default_rng([seed, index])``)
@@ -104,6 +105,19 @@ class Sample:
     validity: str = "ok"       # ok | start-up | decayed | clipped | contact | overrun
 
 
+def sample_from_output(o: list[float], time: float, rate: float, true_angle: float) -> Sample:
+    """The :class:`Sample` of one output row of :func:`~.readout_kernel.sample_step`."""
+    reading = Reading(o[rk.O_MAJOR], o[rk.O_QUAD], o[rk.O_ENERGY], o[rk.O_MOMENTUM],
+                      o[rk.O_THETA], o[rk.O_PHYS], o[rk.O_ANGLE], o[rk.O_RATE],
+                      o[rk.O_CONTACT])
+    ideal = o[rk.O_IDEAL]
+    validity = rk.VALIDITY[int(o[rk.O_VALIDITY])]
+    return Sample(time=time, reading=reading, true_rate=rate, true_angle=true_angle,
+                  ideal_rate=ideal, drift=ideal - rate, rate_variance=o[rk.O_RATE_VAR],
+                  angle_variance=o[rk.O_ANGLE_VAR], status=rk.STATUS[int(o[rk.O_STATUS])],
+                  valid=validity == "ok", validity=validity)
+
+
 class GyroCore:
     """See the module docstring.  Not thread-safe: call from one thread (the node's timer)."""
 
@@ -115,8 +129,13 @@ class GyroCore:
         self._stepper = SlowFlowStepper(self._model.flow, self._model.initial_state(),
                                         self._model.max_step)
         self._stepper.set_control(self._model.control)     # whole-angle loops (or None)
-        self._readout = GyroReadout(self._model.readout_eta,
-                                    self._model.coefficients.mode_number, self._stepper.state)
+        if self._model.readout_eta == 0.0:
+            raise ValueError("eta = 0: the pattern does not precess, no rotation readout")
+        # the readout's state, inputs and outputs (compiled: mrig_sim.sensor.readout_kernel)
+        self._rs = rk.new_state()
+        self._inp = np.zeros(len(rk.INPUT_FIELDS))
+        self._out = np.zeros(len(rk.OUTPUT_FIELDS))
+        self._x4 = np.zeros(4)
         self.time = 0.0
         self.true_angle = 0.0
         self._noise_angle = 0.0
@@ -126,7 +145,7 @@ class GyroCore:
         self._skipped_angle2 = 0.0     # sum of (rotation during skipped time)^2 since reset [rad^2]
         self._seed_generators()
         self._configure_noise()
-        self._reacquire()
+        self._reacquire(draw=False)
 
     def _seed_generators(self) -> None:
         seed = int(self._params["seed"])
@@ -153,30 +172,39 @@ class GyroCore:
         self._pickoff = PickoffChain.from_parameters(self._params, coeffs.omega,
                                                      self._model.system.nu,
                                                      coeffs.mode_number)
-        if hasattr(self, "_channel_noise"):
-            self._channel_noise.chain = self._pickoff
-        else:
-            self._channel_noise = ChannelNoise(self._pickoff, self._readout_rng)
         eta2 = self._model.readout_eta ** 2
         bb = self._diffusion @ self._diffusion.T
         self._thermal_coef = float(bb[2, 2]) / eta2        # closed form: sigma^2 / eta^2
-        self._thermal_factor = 1.0                         # open-loop factor (refreshed)
-        self._factor_time: float | None = None
         self._angle_coef = self._pickoff.channel_variance / eta2
         self._floor = self._pickoff.amplitude_floor(DECAYED_AMPLITUDE)
         gain = self._pickoff.gain     # amplitude at the ADC full scale, squared (inf: never)
         clip = self._pickoff.full_scale / gain if gain > 0.0 else math.inf
         self._clip2 = clip * clip if clip < 1e150 else math.inf
-        self._rho_key: float | None = None
+        cfg = np.zeros(len(rk.CFG_FIELDS))
+        cfg[rk.C_ETA] = self._model.readout_eta
+        cfg[rk.C_MODE] = coeffs.mode_number
+        cfg[rk.C_VAR] = self._pickoff.channel_variance
+        cfg[rk.C_BW] = self._pickoff.bandwidth
+        cfg[rk.C_FLOOR] = self._floor
+        cfg[rk.C_CLIP2] = self._clip2
+        cfg[rk.C_SETTLE] = self._pickoff.settling_time
+        cfg[rk.C_THERMAL] = self._thermal_coef
+        cfg[rk.C_ANGLE] = self._angle_coef
+        cfg[rk.C_ARW] = float(self._params["noise.angle_random_walk"])
+        cfg[rk.C_PUBLISH] = float(self._params["publish_rate"])
+        cfg[rk.C_RANGE] = float(self._params["readout.output_range"])
+        cfg[rk.C_UNMEASURED] = float(self._params["imu.unmeasured_axis_variance"])
+        cfg[rk.C_OPEN_LOOP] = 1.0 if self._model.control is None else 0.0
+        self._cfg = cfg
+        self._rs[rk.S_FACTOR] = 1.0
+        self._rs[rk.S_HAS_FACTOR_TIME] = 0.0
 
-    def _reacquire(self) -> None:
-        """State of the output after power-on / reset: start-up, estimate at zero."""
-        self._channel_noise.reset()
-        self._out_angle = 0.0
-        self._angle_offset = 0.0
-        self._was_decayed = False
-        self._lost_rate_var = self._lost_angle_var = 0.0
-        self._last_sample_time: float | None = None
+    def _reacquire(self, draw: bool = True) -> None:
+        """State of the output after power-on / reset: start-up, estimate at zero; the angle
+        is referenced on one estimate (``draw``; power-on: on the true state, no draw)."""
+        self._x4[:] = self._stepper.state_tuple
+        rk.reacquire(self._cfg, self._rs, self._readout_rng, self._x4, self.time,
+                     1.0 if draw else 0.0, draw)
 
     # -- parameters ------------------------------------------------------------------------
     @property
@@ -243,11 +271,17 @@ class GyroCore:
         self._stepper.set_flow(model.flow)
         self._stepper.set_control(model.control)      # loop states kept while it runs
         self._stepper.max_step = model.max_step
-        if model.readout_eta != self._readout.eta:
-            self._readout.set_eta(model.readout_eta)
+        eta = float(self._cfg[rk.C_ETA])
+        if model.readout_eta != eta:     # new scale factor without a jump of the estimate
+            if model.readout_eta == 0.0:
+                raise ValueError("eta = 0: no rotation readout")
+            rs = self._rs
+            current = (rs[rk.S_UNWRAP] - rs[rk.S_THETA0]) / eta
+            rs[rk.S_THETA0] = rs[rk.S_UNWRAP] - current * model.readout_eta
         if new["seed"] != old["seed"]:
             self._seed_generators()
-            self._channel_noise = ChannelNoise(self._pickoff, self._readout_rng)
+            self._rs[rk.S_STARTED] = 0.0            # a new channel-noise realisation
+            self._rs[rk.S_N0:rk.S_N3 + 1] = 0.0
         self._configure_noise()
 
     # -- running -----------------------------------------------------------------------------
@@ -259,7 +293,6 @@ class GyroCore:
         self.true_angle = 0.0
         self._skipped_angle2 = 0.0
         self._reacquire()
-        self._readout.reset(self._estimated_state(0.0), self.time)
 
     def place_pattern(self, modal_angle: float) -> None:
         """Turn the standing wave to the modal pattern angle ``modal_angle`` [rad] (amplitude,
@@ -274,7 +307,6 @@ class GyroCore:
         turn = float(modal_angle) - orbital_elements(x).wrapped_angle
         self._stepper.reset(rotate_state(x, turn))
         self._reacquire()
-        self._readout.reset(self._estimated_state(0.0), self.time)
 
     def advance(self, dt: float, rate: float, rate_end: float | None = None,
                 max_substeps: int | None = None) -> str:
@@ -298,83 +330,32 @@ class GyroCore:
             self._noise_angle += self._bias.advance(dt)       # datasheet bias terms
         return status
 
-    def _estimated_state(self, dt: float) -> tuple[float, float, float, float]:
-        """The demodulated (a, m, b, n): the slow state plus the pick-off chain's noise."""
-        a, m, b, n = self._stepper.state_tuple
-        w0, w1, w2, w3 = self._channel_noise.sample(dt)
-        return (a + w0, m + w1, b + w2, n + w3)
-
     def sample(self) -> Sample:
-        """The sensor output now (call after :meth:`advance`)."""
-        eta = self._model.readout_eta
+        """The sensor output now (call after :meth:`advance`); the arithmetic is
+        :func:`mrig_sim.sensor.readout_kernel.sample_step` (the batch run's too)."""
         rate = self._last_rate
-        ideal = self._stepper.precession_rate(rate) / eta
-        if not math.isfinite(ideal):
-            ideal = 0.0          # amplitude exactly zero: the pattern angle is undefined
-        last = self._last_sample_time
-        dt = self.time - last if last is not None else 0.0
-        self._last_sample_time = self.time
-        xa, xm, xb, xn = xhat = self._estimated_state(dt)
-        reading = self._readout.update(xhat, self.time, ideal, self._noise_angle)
-        floor = self._floor
-        if self._stepper.status == "contact":
-            validity = "contact"
-        elif reading.major < floor:
-            validity = "decayed"
-        elif max(xa * xa + xm * xm, xb * xb + xn * xn) > self._clip2:
-            validity = "clipped"
-        elif self._since_reset < self._pickoff.settling_time or last is None:
-            validity = "start-up"
-        else:
-            validity = "ok"
-        if self._overrun and validity == "ok":
-            validity = "overrun"          # the compute budget cut a step since the last sample
-        if validity == "ok" and self._thermal_coef > 0.0 and self._model.control is None and (
-                self._factor_time is None or self.time - self._factor_time >= FACTOR_PERIOD):
-            # (under whole_angle the factor is 1: the closed-loop phase reduction gives
-            # exactly sigma^2 / r^2, docs/model.md 17.7)
-            self._thermal_factor = angle_diffusion_factor(self._model.flow, xhat,
-                                                          self._diffusion)
-            self._factor_time = self.time
-        rate_var, angle_var = self._white_variances(max(reading.major, floor), dt)
-        if validity == "decayed" or (self._was_decayed and validity != "contact"):
-            # never a rate from a pattern below the floor: output the readout's noise and
-            # keep the angle output the integral of the rate output; re-reference on recovery
-            out_rate = math.sqrt(rate_var) * float(self._readout_rng.standard_normal())
-            out_rate = max(-self._range(), min(self._range(), out_rate))
-            self._out_angle += out_rate * dt
-            self._angle_offset = self._out_angle - reading.estimated_angle
-            self._was_decayed = validity == "decayed"
-            if validity == "ok":
-                validity = "decayed"         # the first sample back: re-acquired
-            rate_var, _ = self._white_variances(max(reading.major, 1e-12), dt)
-            # peak hold while lost (the estimated amplitude is noise itself), and the angle
-            # uncertainty integrates the output noise: both grow until re-acquired
-            self._lost_rate_var = max(self._lost_rate_var, rate_var + self._range() ** 2)
-            self._lost_angle_var += self._lost_rate_var * dt * dt
-            rate_var, angle_var = self._lost_rate_var, self._lost_angle_var
-        else:
-            self._lost_rate_var, self._lost_angle_var = 0.0, 0.0
-            out_rate = max(-self._range(), min(self._range(), reading.estimated_rate))
-            self._out_angle = reading.estimated_angle + self._angle_offset
-        valid = validity == "ok"
-        if not valid and self._lost_rate_var == 0.0:
-            big = self._range() ** 2
-            rate_var, angle_var = rate_var + big, angle_var + big
-        status = self._stepper.status
-        if self._overrun and status == "ok":
-            status = "overrun"
-            rate_var = max(rate_var, float(self._params["imu.unmeasured_axis_variance"]))
-        angle_var += self._skipped_angle2
+        contact = self._stepper.status == "contact"
+        inp = self._inp
+        inp[rk.I_TIME] = self.time
+        inp[rk.I_SINCE] = self._since_reset
+        inp[rk.I_NOISE] = self._noise_angle
+        inp[rk.I_RATE] = rate
+        inp[rk.I_SKIPPED2] = self._skipped_angle2
+        inp[rk.I_CONTACT] = 1.0 if contact else 0.0
+        inp[rk.I_OVERRUN] = 1.0 if self._overrun else 0.0
+        if self._model.control is not None:
+            inp[rk.I_IDEAL] = self._stepper.precession_rate(rate)
+        x4, out, rs = self._x4, self._out, self._rs
+        x4[:] = self._stepper.state_tuple
+        coef = self._model.flow.packed()
+        if rk.sample_step(x4, inp, self._cfg, coef, rs, self._readout_rng, out, False):
+            rs[rk.S_FACTOR] = angle_diffusion_factor(self._model.flow,
+                                                     out[rk.O_AH:rk.O_AH + 4].copy(),
+                                                     self._diffusion)
+            rs[rk.S_HAS_FACTOR_TIME], rs[rk.S_FACTOR_TIME] = 1.0, self.time
+            rk.sample_step(x4, inp, self._cfg, coef, rs, self._readout_rng, out, True)
         self._overrun = False
-        r = reading
-        reading = Reading(r.major, r.quadrature, r.energy, r.momentum, r.modal_angle,
-                          r.physical_angle, self._out_angle, out_rate, r.contact_amplitude)
-        return Sample(time=self.time, reading=reading, true_rate=rate,
-                      true_angle=self.true_angle, ideal_rate=ideal, drift=ideal - rate,
-                      rate_variance=min(rate_var, MAX_VARIANCE),
-                      angle_variance=min(angle_var, MAX_VARIANCE),
-                      status=status, valid=valid, validity=validity)
+        return sample_from_output(out.tolist(), self.time, rate, self.true_angle)
 
     def control_saturated(self) -> list[str]:
         """Loops at a saturation limit now (empty in open loop or when none is)."""
@@ -421,25 +402,6 @@ class GyroCore:
             ("group meander amplitudes [V]",
              " ".join(f"{v:.6g}" for v in st["group_meander_amplitudes_v"])),
             ("control saturated", " ".join(st["saturated"]) or "none")]
-
-    def _range(self) -> float:
-        return float(self._params["readout.output_range"])
-
-    def _white_variances(self, amplitude: float, dt: float) -> tuple[float, float]:
-        """White part of the noise model at major axis ``amplitude``: variance of the rate
-        output over an output interval [(rad/s)^2] and of the angle estimate [rad^2]."""
-        arw = float(self._params["noise.angle_random_walk"])
-        inv_r2 = 1.0 / (amplitude * amplitude)
-        thermal = self._thermal_coef * self._thermal_factor * inv_r2     # D_theta / eta^2
-        dt_out = dt if dt > 0.0 else 1.0 / float(self._params["publish_rate"])
-        angle_white = self._angle_coef * inv_r2        # = PickoffChain.angle_variance
-        if self._rho_key != dt_out:
-            self._rho, self._rho_key = self._pickoff.correlation(dt_out), dt_out
-        rho = self._rho
-        rate_var = ((arw * arw + thermal) / dt_out
-                    + 2.0 * angle_white * (1.0 - rho) / (dt_out * dt_out) + VARIANCE_FLOOR)
-        angle_var = (arw * arw + thermal) * self._since_reset + angle_white + VARIANCE_FLOOR
-        return rate_var, angle_var
 
     def health(self, sample: Sample) -> Health:
         """OK / WARN / ERROR for a sample (see :func:`~mrig_sim.sensor.readout.assess_health`);

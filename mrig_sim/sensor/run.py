@@ -177,15 +177,27 @@ def simulate(params: Mapping[str, object], profile: RateProfile, duration: float
     return res
 
 
+#: MRIG_SIM_BATCH=per-sample steps GyroCore per sample in simulate and the batch bag (the
+#: node's path; the compiled whole-run path gives the same numbers, test_batch_readout.py)
+BATCH_ENV = "MRIG_SIM_BATCH"
+
+
+def per_sample_forced() -> bool:
+    """True when the environment asks for the per-sample path (see :data:`BATCH_ENV`)."""
+    import os  # noqa: PLC0415
+
+    return os.environ.get(BATCH_ENV, "") == "per-sample"
+
+
 def _simulate_core(params: Mapping[str, object], profile: RateProfile, duration: float,
                    output_rate: float, progress: Callable[[float], None] | None,
                    basis: ReducedBasis | None = None) -> RunResult:
-    """The averaged model through :class:`~mrig_sim.sensor.core.GyroCore`, sample for sample
-    as :func:`mrig_sim.recording.batch.write_batch_bag` drives it (same stamps, same segments,
-    same seeded noise): ``--csv``/``--json`` give the bag's output."""
-    from mrig_sim.node.inputs import ProfileRateInput  # noqa: PLC0415 - pure Python, no rclpy
-
-    from .core import GyroCore  # noqa: PLC0415
+    """The averaged model as :class:`~mrig_sim.sensor.core.GyroCore` gives it, sample for
+    sample as :func:`mrig_sim.recording.batch.write_batch_bag` drives it (same stamps, same
+    segments, same seeded noise): ``--csv``/``--json`` give the bag's output.  Open loop
+    (:func:`~mrig_sim.sensor.batch_readout.supported`): the whole run compiled, block by block
+    (:class:`~mrig_sim.sensor.batch_readout.BatchSamples`, the same numbers); else per sample."""
+    from .batch_readout import supported  # noqa: PLC0415
 
     pset = params if isinstance(params, ParameterSet) else ParameterSet(params)
     lo, hi = SPECS_BY_NAME["publish_rate"].minimum, SPECS_BY_NAME["publish_rate"].maximum
@@ -194,7 +206,57 @@ def _simulate_core(params: Mapping[str, object], profile: RateProfile, duration:
                          f"model; expected [{lo:g}, {hi:g}] Hz (the node's publish_rate range)")
     pset = pset.updated({"publish_rate": float(output_rate), "rate_input.source": "profile",
                          "rate_input.profile": profile.spec})
-    core = GyroCore(pset, model=GyroModel.from_parameters(pset, basis=basis))
+    gyro = GyroModel.from_parameters(pset, basis=basis)
+    if per_sample_forced() or supported(gyro, pset) is not None:
+        return _simulate_per_sample(pset, gyro, profile, duration, output_rate, progress)
+    return _simulate_blocks(pset, gyro, profile, duration, output_rate, progress)
+
+
+def _simulate_blocks(pset: ParameterSet, gyro: GyroModel, profile: RateProfile,
+                     duration: float, output_rate: float,
+                     progress: Callable[[float], None] | None) -> RunResult:
+    """:func:`_simulate_core` by :class:`~mrig_sim.sensor.batch_readout.BatchSamples`."""
+    from . import readout_kernel as rk  # noqa: PLC0415
+    from .batch_readout import BatchSamples, profile_angles, profile_rates  # noqa: PLC0415
+
+    run = BatchSamples(pset, profile, duration, output_rate, model=gyro)
+    cols: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    status = "ok"
+    for block in run.blocks():
+        contact = np.nonzero(block.contact)[0]
+        stop = int(contact[0]) + 1 if len(contact) else len(block.stamps_ns)
+        cols.append((block.time[:stop], block.state[:stop], block.outputs[:stop]))
+        if progress is not None:
+            progress(float(block.time[stop - 1]))
+        if len(contact):
+            status = "contact"
+            break
+    t = np.concatenate([c[0] for c in cols])
+    states = np.concatenate([c[1] for c in cols])
+    o = np.concatenate([c[2] for c in cols])
+    res = RunResult(
+        model=gyro, profile=profile, time=t, true_rate=profile_rates(profile, t),
+        true_angle=profile_angles(profile, t), state=states, modal_angle=o[:, rk.O_THETA],
+        major=o[:, rk.O_MAJOR], quadrature=o[:, rk.O_QUAD], energy=o[:, rk.O_ENERGY],
+        estimated_angle=o[:, rk.O_ANGLE], estimated_rate=o[:, rk.O_RATE],
+        contact_amplitude=o[:, rk.O_CONTACT], status=status, message="",
+        rate_variance=o[:, rk.O_RATE_VAR], angle_variance=o[:, rk.O_ANGLE_VAR],
+        valid=o[:, rk.O_VALIDITY] == rk.V_OK)
+    _finish(res, duration)
+    res.summary["control"] = run.core.control_state()
+    return res
+
+
+def _simulate_per_sample(pset: ParameterSet, gyro: GyroModel, profile: RateProfile,
+                         duration: float, output_rate: float,
+                         progress: Callable[[float], None] | None) -> RunResult:
+    """:func:`_simulate_core` by :meth:`GyroCore.advance` / :meth:`GyroCore.sample` per
+    sample (the node's path)."""
+    from mrig_sim.node.inputs import ProfileRateInput  # noqa: PLC0415 - pure Python, no rclpy
+
+    from .core import GyroCore  # noqa: PLC0415
+
+    core = GyroCore(pset, model=gyro)
     n_out = int(math.floor(duration * output_rate + 1e-9))
     period_ns = 1e9 / output_rate
     source = ProfileRateInput(profile, origin=0.0)
@@ -277,8 +339,9 @@ def summarize(res: RunResult, duration: float) -> dict:
             tt, th = res.time[sel], res.modal_angle[sel]
             measured, turns = whole_turn_mean_rate(tt, th)
             analytic = prediction.mean_rate(rate)
-            paper = float(np.mean([free_precession_rate(coeffs, rate, r, q) for r, q in
-                                   zip(res.major[sel], res.quadrature[sel], strict=True)]))
+            # elementwise: the same floats as the scalar formula per sample
+            paper = float(np.mean(free_precession_rate(coeffs, rate, res.major[sel],
+                                                       res.quadrature[sel])))
             if not math.isfinite(analytic):    # no pumped limit cycle: free law (4.7)
                 analytic = paper
             seg = {"t_start": lo, "t_end": hi, "true_rate_rad_s": rate, "half_turns": turns}
