@@ -214,6 +214,13 @@ def write_batch_bag(path: str | Path, params: Mapping[str, object], profile: Rat
         schedule.append((int(round(k_when * period_ns)), typed))
     pending, unrecorded = list(schedule), list(schedule)
 
+    from mrig_sim.sensor.batch_readout import supported  # noqa: PLC0415
+    from mrig_sim.sensor.run import per_sample_forced  # noqa: PLC0415
+
+    if (not schedule and initial_state is None and not per_sample_forced()
+            and supported(core.model, pset) is None):
+        return _write_blocks(path, pset, profile, duration, output_rate, core, custom,
+                             namespace, compression, progress)
     source = ProfileRateInput(profile, origin=0.0)
     in_spec = RATE_INPUT_TYPES["vector3_stamped"].spec
     names = {key: qualified(spec.name, namespace) for key, spec in TOPICS.items()}
@@ -293,3 +300,130 @@ def write_batch_bag(path: str | Path, params: Mapping[str, object], profile: Rat
                     duration=n_out / output_rate, output_rate=float(output_rate),
                     status=core.status, final_estimated_angle=float(sample.reading.estimated_angle),
                     final_true_angle=float(sample.true_angle), bytes=size)
+
+
+def _write_blocks(path: str | Path, pset: ParameterSet, profile: RateProfile,
+                  duration: float, output_rate: float, core: GyroCore, custom: dict,
+                  namespace: str, compression: str,
+                  progress: Callable[[float], None] | None) -> BatchRun:
+    """:func:`write_batch_bag` from the compiled whole run
+    (:class:`~mrig_sim.sensor.batch_readout.BatchSamples`): every message's float rows built
+    as arrays, per simulated second, then CDR payloads with numpy -- the same messages in the
+    same order as the per-sample loop (byte-identical bags, ``test/test_batch_readout.py``)."""
+    from mrig_sim.node.messages import (  # noqa: PLC0415
+        PARAMETER_EVENTS,
+        RATE_INPUT_TYPES,
+        TOPICS,
+        diagnostics_message,
+        parameter_event_message,
+    )
+    from mrig_sim.recording.payloads import StampedLayout  # noqa: PLC0415
+    from mrig_sim.sensor import readout_kernel as rk  # noqa: PLC0415
+    from mrig_sim.sensor.batch_readout import (  # noqa: PLC0415
+        BLOCK_SAMPLES,
+        BatchSamples,
+        imu_rows,
+        profile_rates,
+        resonator_rows,
+    )
+    from mrig_sim.sensor.core import sample_from_output  # noqa: PLC0415
+
+    run = BatchSamples(pset, profile, duration, output_rate, model=core.model)
+    core = run.core
+    node_name = custom["node_name"]
+    in_spec = RATE_INPUT_TYPES["vector3_stamped"].spec
+    names = {key: qualified(spec.name, namespace) for key, spec in TOPICS.items()}
+    names["angular_rate"] = qualified(in_spec.name, namespace)
+    types = {key: spec.type_name for key, spec in TOPICS.items()}
+    types["angular_rate"] = in_spec.type_name
+    frame_id = str(pset["frame_id"])
+    layouts = {key: StampedLayout.of(types[key], frame_id)
+               for key in ("imu", "orbit", "pattern", "rate", "amplitudes", "control",
+                           "angular_rate")}
+    stamps = run.stamps_ns
+    n_all = len(stamps)
+    # the node's RateDecimator over the whole run: the first sample of each period
+    res_rate = float(pset["resonator_topics_rate"])
+    if res_rate >= output_rate:
+        due = np.ones(n_all, dtype=bool)
+    else:
+        index = np.floor(stamps * 1e-9 * res_rate + 1e-6)
+        due = np.concatenate(([True], index[1:] != index[:-1]))
+    # a block of messages ends (chunk, diagnostics) at each sample of a new second
+    sec = stamps // NS
+    boundary = np.nonzero(sec[1:] > sec[:-1])[0] + 1
+    second_ends = [int(b) + 1 for b in boundary]
+    if not second_ends or second_ends[-1] != n_all:
+        second_ends.append(n_all)
+    ends, last_end = [], 0
+    for e in second_ends:               # sample blocks of whole seconds, ~BLOCK_SAMPLES each
+        if e - last_end >= BLOCK_SAMPLES or e == n_all:
+            ends.append(e)
+            last_end = e
+    unmeasured = float(pset["imu.unmeasured_axis_variance"])
+    override = float(pset["imu.angular_velocity_variance"])
+    control = np.array([control_row(core)])
+    is_boundary = np.zeros(n_all, dtype=bool)
+    is_boundary[boundary] = True
+    count = 0
+    last_out = None
+    status = "ok"
+    writer = BagWriter(path, custom_data=custom, compression=compression)
+    try:
+        for key, spec in TOPICS.items():
+            writer.add_topic(names[key], spec.type_name, spec.bag_qos())
+        writer.add_topic(PARAMETER_EVENTS.name, PARAMETER_EVENTS.type_name,
+                         PARAMETER_EVENTS.bag_qos())
+        writer.add_topic(names["angular_rate"], in_spec.type_name, in_spec.bag_qos())
+        writer.write(PARAMETER_EVENTS.name,
+                     parameter_event_message(node_name, 0, new=dict(pset)), 0)
+        count += 1
+        for block in run.blocks(ends=ends):
+            k0, n = block.k0, len(block.stamps_ns)
+            imu = imu_rows(block.outputs, unmeasured, override)
+            orbit, pattern, rate, amps = resonator_rows(block.state, block.inputs,
+                                                        block.outputs)
+            ang = np.zeros((n, 3))
+            ang[:, 2] = profile_rates(profile, block.stamps_ns / NS)
+            if block.contact.any():
+                status = "contact"
+            local_ends = [e - k0 for e in second_ends if k0 < e <= k0 + n]
+            i0 = 0
+            for i1 in local_ends:
+                st = block.stamps_ns[i0:i1]
+                sel = np.nonzero(due[k0 + i0:k0 + i1])[0] + i0
+                res = [("orbit", orbit[sel]), ("pattern", pattern[sel]), ("rate", rate[sel]),
+                       ("amplitudes", amps[sel]),
+                       ("control", np.repeat(control, len(sel), axis=0))]
+                order = [("imu", st, imu[i0:i1])]
+                angular = [("angular_rate", st, ang[i0:i1])]
+                res_items = [(k, block.stamps_ns[sel], v) for k, v in res] if len(sel) else []
+                order += (res_items + angular) if due[k0 + i0] else (angular + res_items)
+                for key, t_ns, rows in order:
+                    stamp_list = t_ns.tolist()
+                    writer.write_many(names[key], layouts[key].build(t_ns, rows), stamp_list)
+                    count += len(stamp_list)
+                k = k0 + i1 - 1
+                o = block.outputs[i1 - 1]
+                if is_boundary[k]:
+                    t_ns = int(stamps[k])
+                    sample = sample_from_output(o.tolist(), float(block.inputs[i1 - 1, rk.I_TIME]),
+                                                float(block.inputs[i1 - 1, rk.I_RATE]),
+                                                float(block.true_angle[i1 - 1]))
+                    health = core.health(sample)
+                    msg = diagnostics_message(t_ns, health.level, health.message,
+                                              _diagnostic_values(core, sample, k + 1))
+                    writer.write(names["diagnostics"], msg, t_ns)
+                    count += 1
+                    writer.flush()     # one chunk per simulated second, as the node's recorder
+                if progress is not None:
+                    progress(float(stamps[k]) / NS)
+                i0 = i1
+            last_out = (float(block.outputs[-1, rk.O_ANGLE]), float(block.true_angle[-1]))
+    finally:
+        writer.close()
+    size = sum(p.stat().st_size for p in Path(writer.path).iterdir() if p.is_file())
+    return BatchRun(path=Path(writer.path), samples=n_all, messages=count,
+                    duration=(n_all - 1) / output_rate, output_rate=float(output_rate),
+                    status=status, final_estimated_angle=last_out[0],
+                    final_true_angle=last_out[1], bytes=size)

@@ -27,7 +27,7 @@ step ``GyroCore`` per sample.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 
 import numba
@@ -200,6 +200,10 @@ class BatchSamples:
     def __init__(self, params: Mapping[str, object], profile: RateProfile, duration: float,
                  output_rate: float, model: GyroModel | None = None) -> None:
         pset = params if isinstance(params, ParameterSet) else ParameterSet(params)
+        # as simulate and the batch bag run the core: publish_rate = the output rate
+        pset = pset.updated({"publish_rate": float(output_rate),
+                             "rate_input.source": "profile",
+                             "rate_input.profile": profile.spec})
         self.params = pset
         self.core = GyroCore(pset, model=model)
         why = supported(self.core.model, pset)
@@ -228,17 +232,21 @@ class BatchSamples:
     def _factor(self, xhat: np.ndarray) -> float:
         return angle_diffusion_factor(self.core.model.flow, xhat, self._diffusion)
 
-    def blocks(self, size: int = BLOCK_SAMPLES) -> Iterator[SampleBlock]:
-        """Every sample of the run, ``size`` at a time, in order (a generator: the run's
-        state advances as the blocks are taken)."""
+    def blocks(self, size: int = BLOCK_SAMPLES,
+               ends: Sequence[int] | None = None) -> Iterator[SampleBlock]:
+        """Every sample of the run, ``size`` at a time (or ending before each index of the
+        increasing ``ends``, the last one the number of samples), in order (a generator: the
+        run's state advances as the blocks are taken)."""
         core, gyro = self.core, self.core.model
         coef = gyro.flow.packed()
         arw = float(self.params["noise.angle_random_walk"])
         times_all = self.stamps_ns / 1e9
         clock = since = true_angle = noise = 0.0
         n_all = len(times_all)
-        for k0 in range(0, n_all, size):
-            k1 = min(n_all, k0 + size)
+        if ends is None:
+            ends = list(range(size, n_all, size)) + [n_all]
+        k0 = 0
+        for k1 in ends:
             n = k1 - k0
             states = np.empty((n, 4))
             inputs = np.zeros((n, len(rk.INPUT_FIELDS)))
@@ -279,3 +287,57 @@ class BatchSamples:
                                      core._readout_rng, self._factor)
             self.substeps = int(self._counters[1])
             yield SampleBlock(k0, self.stamps_ns[k0:k1], states, inputs, outputs, angles)
+            k0 = k1
+
+
+@numba.njit(cache=True)
+def _fin(v):
+    return v if math.isfinite(v) else 0.0
+
+
+@numba.njit(cache=True)
+def _var(v, fallback):
+    return v if (math.isfinite(v) and v > 0.0) else fallback
+
+
+@numba.njit(cache=True)
+def imu_rows(outputs, unmeasured, override):
+    """The 37 float64 fields of each sample's Imu (``mrig_sim.node.messages.imu_row``: the
+    same values, libm sin/cos as math's)."""
+    n = outputs.shape[0]
+    rows = np.zeros((n, 37))
+    u = unmeasured
+    for i in range(n):
+        o = outputs[i]
+        yaw = _fin(o[rk.O_ANGLE])
+        rate = _fin(o[rk.O_RATE])
+        angle_var = _var(o[rk.O_ANGLE_VAR], u)
+        rate_var = override if override > 0.0 else _var(o[rk.O_RATE_VAR], u)
+        half = 0.5 * yaw
+        r = rows[i]
+        r[2], r[3] = math.sin(half), math.cos(half)
+        r[4], r[8], r[12] = u, u, angle_var
+        r[15] = rate
+        r[16], r[20], r[24] = u, u, rate_var
+        r[28] = -1.0
+    return rows
+
+
+@numba.njit(cache=True)
+def resonator_rows(states, inputs, outputs):
+    """(orbit, pattern, rate, amplitudes) rows of each sample (``state_rows``)."""
+    n = outputs.shape[0]
+    orbit, pattern, rate, amps = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3)), \
+        np.empty((n, 4))
+    for i in range(n):
+        o = outputs[i]
+        orbit[i, 0], orbit[i, 1], orbit[i, 2] = _fin(o[rk.O_MAJOR]), _fin(o[rk.O_QUAD]), \
+            _fin(o[rk.O_ENERGY])
+        pattern[i, 0], pattern[i, 1], pattern[i, 2] = _fin(o[rk.O_THETA]), _fin(o[rk.O_PHYS]), \
+            _fin(o[rk.O_MOMENTUM])
+        true_rate = inputs[i, rk.I_RATE]
+        ideal = o[rk.O_IDEAL]
+        rate[i, 0], rate[i, 1], rate[i, 2] = _fin(true_rate), _fin(ideal), _fin(ideal - true_rate)
+        for j in range(4):
+            amps[i, j] = _fin(states[i, j])
+    return orbit, pattern, rate, amps
