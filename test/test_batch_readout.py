@@ -42,9 +42,14 @@ def _params(extra):
 
 
 def _both(monkeypatch, fn):
+    """(per-sample path with rosbags' per-message writes, compiled whole-run path)."""
+    from mrig_sim.recording import writer
+
     monkeypatch.setenv(BATCH_ENV, "per-sample")
+    monkeypatch.setattr(writer, "BULK", False)
     ref = fn()
     monkeypatch.delenv(BATCH_ENV)
+    monkeypatch.setattr(writer, "BULK", True)
     return ref, fn()
 
 

@@ -400,9 +400,8 @@ def _write_blocks(path: str | Path, pset: ParameterSet, profile: RateProfile,
                 res_items = [(k, block.stamps_ns[sel], v) for k, v in res] if len(sel) else []
                 order += (res_items + angular) if due[k0 + i0] else (angular + res_items)
                 for key, t_ns, rows in order:
-                    stamp_list = t_ns.tolist()
-                    writer.write_many(names[key], layouts[key].build(t_ns, rows), stamp_list)
-                    count += len(stamp_list)
+                    writer.write_block(names[key], layouts[key].build_block(t_ns, rows), t_ns)
+                    count += len(t_ns)
                 k = k0 + i1 - 1
                 o = block.outputs[i1 - 1]
                 if is_boundary[k]:

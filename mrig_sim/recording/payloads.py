@@ -107,6 +107,13 @@ class StampedLayout:
         """Payloads of ``n`` messages: ``stamps_ns`` (n,) int64 [ns], ``values`` (n, floats) in
         the order of :data:`FLOAT_FIELDS`. Non-finite values are stored as given (the callers
         replace them first)."""
+        block = self.build_block(stamps_ns, values)
+        size = self.size
+        raw = block.tobytes()
+        return [raw[i:i + size] for i in range(0, len(raw), size)]
+
+    def build_block(self, stamps_ns: np.ndarray, values: np.ndarray) -> np.ndarray:
+        """The payloads of :meth:`build` as one (n, size) uint8 array (row i: message i)."""
         t = np.asarray(stamps_ns, dtype=np.int64)
         vals = np.ascontiguousarray(values, dtype="<f8").reshape(len(t), self.floats)
         n, size = len(t), self.size
@@ -118,5 +125,4 @@ class StampedLayout:
             stamp[:, 1] = (t % NS).astype("<u4")
             block[:, 4:12] = stamp.view(np.uint8).reshape(n, 8)
         block[:, size - 8 * self.floats:] = vals.view(np.uint8).reshape(n, 8 * self.floats)
-        raw = block.tobytes()
-        return [raw[i:i + size] for i in range(0, n * size, size)]
+        return block

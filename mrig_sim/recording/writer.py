@@ -29,14 +29,25 @@ from __future__ import annotations
 
 import os
 import threading
+from collections import defaultdict
 from numbers import Integral
 from pathlib import Path
 from types import TracebackType
 from typing import Any
 
+import numpy as np
 import yaml
 from rosbags.rosbag2 import Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlugin
+from rosbags.rosbag2.storage_mcap import (
+    McapWriter,
+    PendingChunk,
+    write_record,
+    write_string,
+    write_uint16,
+    write_uint32,
+    write_uint64,
+)
 
 from .errors import (
     BagClosedError,
@@ -58,6 +69,9 @@ from .typestore import (
 )
 
 _MAX_TIME = 2**63 - 1
+#: hand blocks of messages to rosbags' MCAP storage with numpy (:meth:`BagWriter.write_block`,
+#: :func:`_close_chunk`); False: rosbags' per-message calls (the same bytes; the tests compare)
+BULK = True
 #: largest chunk_size: rosbags' storage closes a chunk by itself above 1 MiB
 MAX_CHUNK_SIZE = 512 * 1024
 #: file next to the MCAP holding custom_data while the bag is open
@@ -329,6 +343,81 @@ class BagWriter:
             if self._pending_bytes >= self._chunk_size:
                 self._write_chunk()
 
+    def write_block(self, topic: str, payloads: np.ndarray, timestamps_ns: np.ndarray) -> None:
+        """Append ``n`` CDR payloads of one size to ``topic``: ``payloads`` (n, size) uint8
+        (:meth:`~mrig_sim.recording.payloads.StampedLayout.build_block`), ``timestamps_ns``
+        (n,) int ns.  The same bag bytes as :meth:`write_many` of the rows; the chunk's
+        message records are then built with numpy (see :meth:`_write_records`).
+
+        Raises: as :meth:`write_many`.
+        """
+        conn = self._connection(topic)
+        stamps = np.asarray(timestamps_ns)
+        block = np.asarray(payloads)
+        if stamps.dtype.kind not in "iu" or stamps.ndim != 1:
+            msg = f"timestamps must be int nanoseconds, got dtype {stamps.dtype}"
+            raise InvalidArgumentError(msg)
+        if block.dtype != np.uint8 or block.ndim != 2 or len(block) != len(stamps):
+            msg = (f"payloads must be a (n, size) uint8 array for {len(stamps)} timestamps, "
+                   f"got {block.dtype} {block.shape}")
+            raise InvalidArgumentError(msg)
+        if len(stamps) == 0:
+            return
+        if not (0 <= int(stamps.min()) and int(stamps.max()) <= _MAX_TIME):
+            msg = f"timestamps must be in [0, 2**63) ns, got {stamps.min()}..{stamps.max()}"
+            raise InvalidArgumentError(msg)
+        with self._lock:
+            self._check_open()
+            self._pending.append((conn, stamps.astype(np.int64), np.ascontiguousarray(block)))
+            self._pending_bytes += len(stamps) * (block.shape[1] + _RECORD_OVERHEAD)
+            self._count += len(stamps)
+            if self._pending_bytes >= self._chunk_size:
+                self._write_chunk()
+
+    def _write_records(self, conn, stamps: np.ndarray, block: np.ndarray) -> None:
+        """Hand a block of messages to rosbags' MCAP storage: what ``Writer.write`` and
+        ``McapWriter.write`` do per message (message record 0x05: uint64 length, uint16
+        channel, uint32 sequence 0, uint64 log and publish time, payload; the chunk's
+        message index, times and counts), for the whole block with numpy -- rosbags' per-message
+        Python costs ~15 us a message.  Where that does not hold (the storage is not the
+        MCAP writer these fields belong to, per-message compression, or the block would pass
+        the storage's own 1 MiB chunk limit, where it closes a chunk between two messages),
+        the messages go through ``Writer.write`` one by one."""
+        bag = self._bag
+        storage = bag.storage
+        chunk = getattr(storage, "chunk", None)
+        n, size = block.shape
+        rec_len = size + _RECORD_OVERHEAD
+        if (not BULK or chunk is None or bag.compression_mode == CompressionMode.MESSAGE
+                or not all(hasattr(chunk, a) for a in ("bio", "msgs", "message_start_time"))
+                or not hasattr(bag, "min_timestamp")
+                or chunk.bio.tell() + n * rec_len > 2**20):
+            for t, row in zip(stamps.tolist(), block, strict=True):
+                bag.write(conn, t, row.tobytes())
+            return
+        rec = np.empty((n, rec_len), dtype=np.uint8)
+        rec[:, 0] = 0x05
+        rec[:, 1:9] = np.array([rec_len - 9], dtype="<u8").view(np.uint8)
+        rec[:, 9:11] = np.array([conn.id], dtype="<u2").view(np.uint8)
+        rec[:, 11:15] = 0
+        ts = stamps.astype("<u8").view(np.uint8).reshape(n, 8)
+        rec[:, 15:23] = ts
+        rec[:, 23:31] = ts
+        rec[:, 31:] = block
+        base = chunk.bio.tell()
+        chunk.bio.write(rec.data)
+        lo, hi = int(stamps.min()), int(stamps.max())
+        storage.message_start_time = min(lo, storage.message_start_time)
+        storage.message_end_time = max(hi, storage.message_end_time)
+        storage.channel_stats[conn.id] += n
+        chunk.message_start_time = min(lo, chunk.message_start_time)
+        chunk.message_end_time = max(hi, chunk.message_end_time)
+        offsets = base + rec_len * np.arange(n, dtype=np.int64)
+        chunk.msgs[conn.id].extend(zip(stamps.tolist(), offsets.tolist(), strict=True))
+        bag.counts[conn.id] += n
+        bag.min_timestamp = min(lo, bag.min_timestamp)
+        bag.max_timestamp = max(hi, bag.max_timestamp)
+
     def set_custom_data(self, key: str, value: str) -> None:
         """Set one ``custom_data`` entry (str -> str); kept for recovery at once."""
         _check_custom(key, value)
@@ -415,9 +504,15 @@ class BagWriter:
             raise DiskFullError(msg)
         bag = self._bag
         for conn, t, data in pending:
-            bag.write(conn, t, data)
+            if isinstance(t, np.ndarray):          # a block (write_block)
+                self._write_records(conn, t, data)
+            else:
+                bag.write(conn, t, data)
         storage = bag.storage
-        storage.close_chunk()
+        if BULK and isinstance(storage, McapWriter) and hasattr(storage, "chunk"):
+            _close_chunk(storage)
+        else:
+            storage.close_chunk()
         storage.bio.flush()
         self._chunks += 1
 
@@ -443,6 +538,50 @@ class BagWriter:
     def __repr__(self) -> str:
         state = "closed" if self._closed else "open"
         return f"BagWriter({str(self._path)!r}, {state}, {self._count} messages)"
+
+
+def _close_chunk(storage: McapWriter) -> None:
+    """``McapWriter.close_chunk`` of rosbags 0.11 with its per-message loop (two uint64 per
+    message of the chunk's message index records) as one numpy conversion: the same records
+    in the same order (``test/test_batch_readout.py`` compares the bytes with BULK off)."""
+    from io import BytesIO  # noqa: PLC0415
+
+    chunk = storage.chunk
+    rec = BytesIO()
+    write_uint64(rec, chunk.message_start_time)
+    write_uint64(rec, chunk.message_end_time)
+    write_uint64(rec, chunk.bio.tell())
+    write_uint32(rec, 0)
+    compressed = storage.compressor(chunk.bio.getvalue())
+    write_string(rec, storage.compression)
+    write_uint64(rec, len(compressed))
+    rec.write(compressed)
+    chunk_start = storage.bio.tell()
+    write_record(storage.bio, 0x06, rec)
+    chunk_end = storage.bio.tell()
+    offsets: list[tuple[int, int]] = []
+    for cid, msgs in chunk.msgs.items():
+        offsets.append((cid, storage.bio.tell()))
+        rec = BytesIO()
+        write_uint16(rec, cid)
+        write_uint32(rec, len(msgs) * 16)
+        rec.write(np.array(msgs, dtype="<u8").reshape(len(msgs), 2).tobytes())
+        write_record(storage.bio, 0x07, rec)
+    rec = BytesIO()
+    write_uint64(rec, chunk.message_start_time)
+    write_uint64(rec, chunk.message_end_time)
+    write_uint64(rec, chunk_start)
+    write_uint64(rec, chunk_end - chunk_start)
+    write_uint32(rec, len(offsets) * 10)
+    for cid, offset in offsets:
+        write_uint16(rec, cid)
+        write_uint64(rec, offset)
+    write_uint64(rec, storage.bio.tell() - chunk_end)
+    write_string(rec, storage.compression)
+    write_uint64(rec, len(compressed))
+    write_uint64(rec, chunk.bio.tell())
+    storage.chunks.append(rec)
+    storage.chunk = PendingChunk(2**63 - 1, 0, BytesIO(), defaultdict(list))
 
 
 def _check_custom(key: object, value: object) -> None:
