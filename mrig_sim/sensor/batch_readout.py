@@ -284,7 +284,7 @@ class BatchSamples:
             if len(dt):
                 clock, since, true_angle, noise = clocks[-1], sinces[-1], truths[-1], noises[-1]
             outputs = rk.run_readout(states, inputs, core._cfg, coef, core._rs,
-                                     core._readout_rng, self._factor)
+                                     core._normals, self._factor)
             self.substeps = int(self._counters[1])
             yield SampleBlock(k0, self.stamps_ns[k0:k1], states, inputs, outputs, angles)
             k0 = k1

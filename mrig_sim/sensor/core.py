@@ -152,6 +152,7 @@ class GyroCore:
         self._rng = np.random.default_rng(seed)
         self._thermal_rng = np.random.default_rng([seed, THERMAL_STREAM])
         self._readout_rng = np.random.default_rng([seed, READOUT_STREAM])
+        self._normals = rk.NormalStream(self._readout_rng)
         self._voltage_rng = np.random.default_rng([seed, VOLTAGE_STREAM])
         self._bias = BiasNoise(float(self._params["noise.bias_instability"]),
                                float(self._params["noise.rate_random_walk"]),
@@ -203,7 +204,9 @@ class GyroCore:
         """State of the output after power-on / reset: start-up, estimate at zero; the angle
         is referenced on one estimate (``draw``; power-on: on the true state, no draw)."""
         self._x4[:] = self._stepper.state_tuple
-        rk.reacquire(self._cfg, self._rs, self._readout_rng, self._x4, self.time,
+        normals = self._normals
+        normals.reserve(rk.DRAWS_PER_SAMPLE)
+        rk.reacquire(self._cfg, self._rs, normals.buf, normals.cursor, self._x4, self.time,
                      1.0 if draw else 0.0, draw)
 
     # -- parameters ------------------------------------------------------------------------
@@ -348,12 +351,15 @@ class GyroCore:
         x4, out, rs = self._x4, self._out, self._rs
         x4[:] = self._stepper.state_tuple
         coef = self._model.flow.packed()
-        if rk.sample_step(x4, inp, self._cfg, coef, rs, self._readout_rng, out, False):
+        normals = self._normals
+        normals.reserve(rk.DRAWS_PER_SAMPLE)
+        zb, zc = normals.buf, normals.cursor
+        if rk.sample_step(x4, inp, self._cfg, coef, rs, zb, zc, out, False):
             rs[rk.S_FACTOR] = angle_diffusion_factor(self._model.flow,
                                                      out[rk.O_AH:rk.O_AH + 4].copy(),
                                                      self._diffusion)
             rs[rk.S_HAS_FACTOR_TIME], rs[rk.S_FACTOR_TIME] = 1.0, self.time
-            rk.sample_step(x4, inp, self._cfg, coef, rs, self._readout_rng, out, True)
+            rk.sample_step(x4, inp, self._cfg, coef, rs, zb, zc, out, True)
         self._overrun = False
         return sample_from_output(out.tolist(), self.time, rate, self.true_angle)
 

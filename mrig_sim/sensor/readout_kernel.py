@@ -111,19 +111,54 @@ def wrapped_angle(a, m, b, n):
     return 0.5 * math.atan2(2.0 * (a * b + m * n), a * a + m * m - b * b - n * n)
 
 
+class NormalStream:
+    """The readout generator's standard normals, drawn ahead in arrays and taken in order by
+    the compiled code (``buf`` from ``cursor[0]`` on): the same numbers in the same order as
+    drawing them one by one (numpy fills an array with the same sequence), and no
+    :class:`numpy.random.Generator` passed per call (numba types one on every call, ~10 us).
+    At most :data:`DRAWS_PER_SAMPLE` are taken per sample."""
+
+    def __init__(self, rng: np.random.Generator, chunk: int = 1024) -> None:
+        self.rng = rng
+        self.chunk = int(chunk)
+        self.buf = np.zeros(0)
+        self.cursor = np.zeros(1, dtype=np.int64)
+
+    def reserve(self, count: int) -> None:
+        """At least ``count`` normals available from the cursor on."""
+        cur = int(self.cursor[0])
+        if len(self.buf) - cur >= count:
+            return
+        fresh = self.rng.standard_normal(max(int(count), self.chunk))
+        self.buf = np.concatenate((self.buf[cur:], fresh))
+        self.cursor[0] = 0
+
+
+#: normals a sample takes at most (four channel noises, one decayed output)
+DRAWS_PER_SAMPLE = 5
+
+
 @numba.njit(cache=True)
-def channel_noise(cfg, rs, rng, dt, w):
+def _normal(zb, zc):
+    v = zb[zc[0]]
+    zc[0] += 1
+    return v
+
+
+@numba.njit(cache=True)
+def channel_noise(cfg, rs, zb, zc, dt, w):
     """The four demodulated channel noises [gap fraction] of a sample ``dt`` [s] after the
     previous one into ``w`` (4,): stationary start after a reset, then AR(1) with
-    phi = exp(-2 pi B dt), four normals per sample from ``rng`` (none when the noise is off)."""
+    phi = exp(-2 pi B dt), four normals per sample from the readout stream ``zb``/``zc``
+    (:class:`NormalStream`; none when the noise is off)."""
     var = cfg[C_VAR]
     if var <= 0.0:
         w[0] = w[1] = w[2] = w[3] = 0.0
         return
-    z0 = rng.standard_normal()
-    z1 = rng.standard_normal()
-    z2 = rng.standard_normal()
-    z3 = rng.standard_normal()
+    z0 = _normal(zb, zc)
+    z1 = _normal(zb, zc)
+    z2 = _normal(zb, zc)
+    z3 = _normal(zb, zc)
     if rs[S_STARTED] == 0.0:
         sd = math.sqrt(var)
         rs[S_N0], rs[S_N1], rs[S_N2], rs[S_N3] = sd * z0, sd * z1, sd * z2, sd * z3
@@ -139,7 +174,7 @@ def channel_noise(cfg, rs, rng, dt, w):
 
 
 @numba.njit(cache=True)
-def reacquire(cfg, rs, rng, x, time, has_time, draw):
+def reacquire(cfg, rs, zb, zc, x, time, has_time, draw):
     """After power-on / reset: channel noise restarted (stationary), one estimate of ``x``
     drawn (``draw``; power-on: the true state, no draw), the angle estimate zeroed on its
     pattern angle at ``time`` (``has_time`` 0: none yet), the decayed bookkeeping cleared."""
@@ -150,7 +185,7 @@ def reacquire(cfg, rs, rng, x, time, has_time, draw):
     rs[S_HAS_LAST_SAMPLE] = 0.0
     w = np.zeros(4)
     if draw:
-        channel_noise(cfg, rs, rng, 0.0, w)
+        channel_noise(cfg, rs, zb, zc, 0.0, w)
     theta = wrapped_angle(x[0] + w[0], x[1] + w[1], x[2] + w[2], x[3] + w[3])
     rs[S_UNWRAP] = theta
     rs[S_THETA0] = theta
@@ -176,12 +211,12 @@ def _white_variances(cfg, rs, amplitude, dt, since_reset):
 
 
 @numba.njit(cache=True)
-def sample_step(x, inp, cfg, coef, rs, rng, out, resume):
+def sample_step(x, inp, cfg, coef, rs, zb, zc, out, resume):
     """One sample of the sensor output (see the module docstring) into ``out``.
 
     ``x`` the true slow state (4,), ``inp`` the sample's inputs (:data:`INPUT_FIELDS`;
-    ``ideal`` is used only in closed loop, open loop computes it from ``coef``), ``rng`` the
-    readout generator.  Returns 0, or :data:`NEED_FACTOR` (first half done; call again with
+    ``ideal`` is used only in closed loop, open loop computes it from ``coef``), ``zb``/``zc``
+    the readout generator's normals (:class:`NormalStream`).  Returns 0, or :data:`NEED_FACTOR` (first half done; call again with
     ``resume`` True after setting the factor)."""
     time = inp[I_TIME]
     eta = cfg[C_ETA]
@@ -198,7 +233,7 @@ def sample_step(x, inp, cfg, coef, rs, rng, out, resume):
         rs[S_HAS_LAST_SAMPLE] = 1.0
         rs[S_LAST_SAMPLE] = time
         w = out[O_AH:O_AH + 4]
-        channel_noise(cfg, rs, rng, dt, w)
+        channel_noise(cfg, rs, zb, zc, dt, w)
         a, m, b, n = x[0] + w[0], x[1] + w[1], x[2] + w[2], x[3] + w[3]
         out[O_AH], out[O_MH], out[O_BH], out[O_NH] = a, m, b, n
         # the readout of the estimate (orbital elements, unwrapped angle, rate)
@@ -251,7 +286,7 @@ def sample_step(x, inp, cfg, coef, rs, rng, out, resume):
     if validity == V_DECAYED or (rs[S_WAS_DECAYED] != 0.0 and validity != V_CONTACT):
         # never a rate from a pattern below the floor: output the readout's noise and keep
         # the angle output the integral of the rate output; re-reference on recovery
-        out_rate = math.sqrt(rate_var) * rng.standard_normal()
+        out_rate = math.sqrt(rate_var) * _normal(zb, zc)
         out_rate = _pmax(-rng_out, _pmin(rng_out, out_rate))
         rs[S_OUT_ANGLE] += out_rate * dt
         rs[S_OFFSET] = rs[S_OUT_ANGLE] - out[O_READ_ANGLE]
@@ -285,14 +320,14 @@ def sample_step(x, inp, cfg, coef, rs, rng, out, resume):
 
 
 @numba.njit(cache=True)
-def readout_run(start, resume, states, inputs, cfg, coef, rs, rng, outputs):
+def readout_run(start, resume, states, inputs, cfg, coef, rs, zb, zc, outputs):
     """:func:`sample_step` for samples ``start, start + 1, ...`` of a run (``states`` (N, 4),
     ``inputs`` (N, len(INPUT_FIELDS)), ``outputs`` (N, len(OUTPUT_FIELDS))); ``resume``: the
     first half of sample ``start`` is done.  Returns N when done, or the index of a sample
     whose thermal factor is due (call again from there with ``resume`` True)."""
     n = states.shape[0]
     for k in range(start, n):
-        code = sample_step(states[k], inputs[k], cfg, coef, rs, rng, outputs[k],
+        code = sample_step(states[k], inputs[k], cfg, coef, rs, zb, zc, outputs[k],
                            resume and k == start)
         if code == NEED_FACTOR:
             return k
@@ -300,16 +335,18 @@ def readout_run(start, resume, states, inputs, cfg, coef, rs, rng, outputs):
 
 
 def run_readout(states: np.ndarray, inputs: np.ndarray, cfg: np.ndarray, coef: np.ndarray,
-                rs: np.ndarray, rng: np.random.Generator, refresh_factor) -> np.ndarray:
+                rs: np.ndarray, normals: NormalStream, refresh_factor) -> np.ndarray:
     """The outputs (N, len(OUTPUT_FIELDS)) of a whole run; ``refresh_factor(xhat)`` gives the
     open-loop thermal factor at the estimate (4,) when it is due (see the module docstring)."""
     n = len(states)
     outputs = np.zeros((n, len(OUTPUT_FIELDS)))
     states = np.ascontiguousarray(states, dtype=np.float64)
     inputs = np.ascontiguousarray(inputs, dtype=np.float64)
-    k = readout_run(0, False, states, inputs, cfg, coef, rs, rng, outputs)
+    normals.reserve(DRAWS_PER_SAMPLE * n)
+    zb, zc = normals.buf, normals.cursor
+    k = readout_run(0, False, states, inputs, cfg, coef, rs, zb, zc, outputs)
     while k < n:
         rs[S_FACTOR] = refresh_factor(outputs[k, O_AH:O_AH + 4].copy())
         rs[S_HAS_FACTOR_TIME], rs[S_FACTOR_TIME] = 1.0, inputs[k, I_TIME]
-        k = readout_run(k, True, states, inputs, cfg, coef, rs, rng, outputs)
+        k = readout_run(k, True, states, inputs, cfg, coef, rs, zb, zc, outputs)
     return outputs
