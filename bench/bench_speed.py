@@ -8,17 +8,22 @@ rad/s^0.5 (seed 1), the default disk. The issue's runs are 3600 s; ``--duration`
 60 s simulated) scales them: each row is a real-time factor (simulated s / wall s), which does
 not depend on the duration once the start-up (model build, imports) is small against it.
 
-Rows:
+Rows (each names its path):
 
-* ``simulate, no bag``: :func:`mrig_sim.sensor.run.simulate` (the path of ``--json`` /
-  ``--csv``) plus writing its output columns as ``.npz``;
+* ``simulate --json / --csv``: :func:`mrig_sim.sensor.run.simulate` (open loop: the compiled
+  whole run in blocks, :class:`mrig_sim.sensor.batch_readout.BatchSamples`) plus writing its
+  output columns as ``.npz``; with the split of its wall time (kernel, readout, segments and
+  sums, the rest: model build, summary, npz);
 * ``simulate --out``: :func:`mrig_sim.recording.batch.write_batch_bag` (Imu 1 kHz,
-  resonator/* at 100 Hz, angular_rate 1 kHz, diagnostics 1 Hz);
+  resonator/* at 100 Hz, angular_rate 1 kHz, diagnostics 1 Hz) with its split (the whole run
+  as above; rows -> CDR -> MCAP);
+* ``per-sample path``: the same ``simulate`` stepping GyroCore per sample (the node's path,
+  ``MRIG_SIM_BATCH=per-sample``; the numbers are bit-identical), over a tenth of the duration;
 * ``kernel, whole run in one call``: :func:`mrig_sim.sensor.batch_kernel.integrate_run`, the
-  slow states of the same run (bit-identical to the no-bag run's states) in one compiled
-  call, without the readout chain;
-* ``output path alone``: the same messages (numpy rows -> CDR payloads -> rosbags' writer) for
-  precomputed values, without the model;
+  slow states only; and its cost against the core's FP64 peak (flops per right-hand side x
+  right-hand sides per second, :func:`bench_kernel.rhs_flops`): the scalar kernel's ceiling;
+* ``output path alone``: the same messages (numpy rows -> CDR blocks -> rosbags' MCAP
+  storage) for precomputed values, without the model;
 * ``imusim`` (peer): ``bench/peer_imusim.py`` in ``bench/.venv-peer`` (``make bench-peer``);
 * node at 1 kHz (``bench/node_1khz.py``): only the Imu subscribed, then also recording.
 
@@ -45,7 +50,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 from mrig_sim.params import ParameterSet  # noqa: E402
 from mrig_sim.recording.batch import write_batch_bag  # noqa: E402
 from mrig_sim.sensor.profiles import parse_profile  # noqa: E402
-from mrig_sim.sensor.run import simulate  # noqa: E402
+from mrig_sim.sensor.run import BATCH_ENV, simulate  # noqa: E402
 
 PROFILE = "sine:1,0.05,0.1"
 PEER_PYTHON = ROOT / "bench" / ".venv-peer" / "bin" / "python"
@@ -60,58 +65,75 @@ def _no_bag(duration: float, tmp: Path) -> float:
     return time.perf_counter() - start
 
 
-def _kernel_run(duration: float) -> float:
+def _per_sample(duration: float) -> float:
+    os.environ[BATCH_ENV] = "per-sample"
+    try:
+        start = time.perf_counter()
+        simulate(ParameterSet(PARAMS), parse_profile(PROFILE), duration, 1000.0)
+        return time.perf_counter() - start
+    finally:
+        del os.environ[BATCH_ENV]
+
+
+def _kernel_run(duration: float):
     from mrig_sim.sensor.batch_kernel import integrate_run  # noqa: PLC0415
 
     start = time.perf_counter()
-    integrate_run(ParameterSet(PARAMS), parse_profile(PROFILE), duration, 1000.0)
-    return time.perf_counter() - start
+    run = integrate_run(ParameterSet(PARAMS), parse_profile(PROFILE), duration, 1000.0)
+    return time.perf_counter() - start, run
 
 
-def _bag(duration: float, tmp: Path) -> tuple[float, int, int]:
+def _bag(duration: float, tmp: Path, name: str = "bag") -> tuple[float, int, int]:
     start = time.perf_counter()
-    run = write_batch_bag(tmp / "bag", ParameterSet(PARAMS), parse_profile(PROFILE), duration,
+    run = write_batch_bag(tmp / name, ParameterSet(PARAMS), parse_profile(PROFILE), duration,
                           1000.0)
     return time.perf_counter() - start, run.messages, run.bytes
 
 
 def _output_only(duration: float, tmp: Path) -> tuple[float, int]:
-    """The batch bag's messages for precomputed rows (no model): rows -> CDR -> writer."""
+    """The batch bag's per-sample messages for precomputed rows (no model): rows -> CDR
+    blocks -> the writer, one block per topic and simulated second, as write_batch_bag."""
     from mrig_sim.node.messages import TOPICS  # noqa: PLC0415
-    from mrig_sim.node.recorder import StepBlock  # noqa: PLC0415
-    from mrig_sim.recording import BagWriter  # noqa: PLC0415
+    from mrig_sim.recording import BagWriter, StampedLayout  # noqa: PLC0415
 
     n = int(duration * 1000) + 1
     rng = np.random.default_rng(0)
-    imu = [tuple(r) for r in rng.normal(size=(1000, 37))]
-    vec = [tuple(r) for r in rng.normal(size=(1000, 3))]
-    quat = [tuple(r) for r in rng.normal(size=(1000, 4))]
+    rows = {"imu": rng.normal(size=(1000, 37)), "angular_rate": rng.normal(size=(1000, 3)),
+            "orbit": rng.normal(size=(100, 3)), "pattern": rng.normal(size=(100, 3)),
+            "rate": rng.normal(size=(100, 3)), "amplitudes": rng.normal(size=(100, 4))}
     types = {k: s.type_name for k, s in TOPICS.items()}
     types["angular_rate"] = "geometry_msgs/msg/Vector3Stamped"
     names = {k: "/" + s.name.lstrip("/") for k, s in TOPICS.items()}
     names["angular_rate"] = "/angular_rate"
     start = time.perf_counter()
     writer = BagWriter(tmp / "out")
-    for key in names:
+    for key in rows:
         writer.add_topic(names[key], types[key])
-    layouts: dict = {}
+    layouts = {k: StampedLayout.of(types[k], "imu_link") for k in rows}
     count = 0
     for second in range(0, n, 1000):
-        block = StepBlock("imu_link")
-        for k in range(second, min(n, second + 1000)):
-            t = k * 1_000_000
-            block.add("imu", t, imu[k % 1000])
-            block.add("angular_rate", t, vec[k % 1000])
-            if k % 10 == 0:
-                for key in ("orbit", "pattern", "rate"):
-                    block.add(key, t, vec[k % 1000])
-                block.add("amplitudes", t, quat[k % 1000])
-        for key, payloads, stamps in block.payloads(types, layouts):
-            writer.write_many(names[key], payloads, stamps)
-            count += len(payloads)
+        k = np.arange(second, min(n, second + 1000), dtype=np.int64)
+        stamps = k * 1_000_000
+        for key, values in rows.items():
+            sel = stamps if len(values) == 1000 else stamps[k % 10 == 0]
+            writer.write_block(names[key], layouts[key].build_block(sel, values[:len(sel)]),
+                               sel)
+            count += len(sel)
         writer.flush()
     writer.close()
     return time.perf_counter() - start, count
+
+
+def _peak() -> tuple[float, float]:
+    """(scalar, AVX-512) FP64 peak of one core [flop/s] (bench_kernel's rule)."""
+    clock = 2.6e9
+    try:
+        with open("/proc/cpuinfo") as f:
+            mhz = [float(line.split(":")[1]) for line in f if line.startswith("cpu MHz")]
+        clock = mhz[0] * 1e6 if mhz else clock
+    except OSError:
+        pass
+    return 2 * 2 * clock, 2 * 2 * clock * 8
 
 
 def _peer(duration: float) -> dict | str:
@@ -134,27 +156,71 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     d = args.duration
     rows: list[tuple[str, str, str]] = []
+    import mrig_sim.sensor.batch_readout as br  # noqa: PLC0415
+
+    runs: list = []
+    init = br.BatchSamples.__init__
+
+    def recording_init(self, *a, **k):       # keep each run's wall split (BatchSamples.wall)
+        init(self, *a, **k)
+        runs.append(self)
+
+    br.BatchSamples.__init__ = recording_init
     with tempfile.TemporaryDirectory(prefix="mrig_speed_") as tmpdir:
         tmp = Path(tmpdir)
         _no_bag(1.0, tmp)                    # imports and caches, not timed
+        _bag(1.0, tmp, "warm")
+        runs.clear()
         t_plain = _no_bag(d, tmp)
-        _kernel_run(1.0)                     # numba cache load, not timed
-        t_kernel = _kernel_run(d)
+        split_plain = dict(runs[-1].wall)
         t_bag, n_msgs, n_bytes = _bag(d, tmp)
+        split_bag = dict(runs[-1].wall)
+        d_ps = max(1.0, d / 10)
+        t_ps = _per_sample(d_ps)
+        _kernel_run(1.0)                     # numba cache load, not timed
+        t_kernel, krun = _kernel_run(d)
         t_out, n_out = _output_only(d, tmp)
+    br.BatchSamples.__init__ = init
     peer = _peer(d)
     f_plain, f_bag = d / t_plain, d / t_bag
-    rows.append(("simulate, no bag (arrays + npz)", f"{f_plain:8.1f}x real time "
-                 f"({t_plain:.2f} s)", f"target 1000x: ratio {f_plain / 1000:.3f}"))
-    rows.append(("simulate --out (bag)", f"{f_bag:8.1f}x real time ({t_bag:.2f} s; "
-                 f"{n_msgs} msgs, {n_bytes / 2**20:.1f} MiB)",
-                 f"target 300x: ratio {f_bag / 300:.3f}"))
-    rows.append(("  bag run / no-bag run (wall)", f"{t_bag / t_plain:8.2f}",
-                 "(the bag run steps GyroCore per sample; the no-bag run reads out vectorised)"))
-    rows.append(("kernel, whole run in one call (states only)", f"{d / t_kernel:8.1f}x real "
-                 f"time ({t_kernel:.2f} s)", f"{100 * t_kernel / t_plain:.0f} % of the no-bag "
-                 f"run's wall (the rest: GyroCore.sample per sample, Python)"))
-    rows.append(("output path alone (rows -> CDR -> rosbags)",
+
+    def split(parts: dict, total: float) -> str:
+        rest = total - sum(parts.values())
+        return ", ".join(f"{k} {100 * v / total:.0f} %" for k, v in parts.items()) + \
+            f", rest {100 * rest / total:.0f} %"
+
+    rows.append(("simulate --json/--csv (compiled whole run; arrays + npz)",
+                 f"{f_plain:8.1f}x real time ({t_plain:.2f} s)",
+                 f"target 1000x: ratio {f_plain / 1000:.3f}"))
+    rows.append(("  its wall time", split(split_plain, t_plain), ""))
+    rows.append(("simulate --out (bag: Imu 1 kHz, resonator/* 100 Hz, angular_rate, diag.)",
+                 f"{f_bag:8.1f}x real time ({t_bag:.2f} s; {n_msgs} msgs, "
+                 f"{n_bytes / 2**20:.1f} MiB)", f"target 300x: ratio {f_bag / 300:.3f}"))
+    whole = sum(split_bag.values())
+    rows.append(("  its wall time", split(split_bag, t_bag) + f" (rest: rows -> CDR -> MCAP, "
+                 f"{(t_bag - whole) / n_msgs * 1e6:.2f} us/msg)", ""))
+    rows.append((f"simulate, per-sample path (GyroCore per sample, the node's; {d_ps:g} s)",
+                 f"{d_ps / t_ps:8.1f}x real time ({t_ps:.2f} s)",
+                 f"the compiled whole run is {f_plain / (d_ps / t_ps):.1f}x faster"))
+    rows.append(("kernel, whole run in one call (integrate_run, states only)",
+                 f"{d / t_kernel:8.1f}x real time ({t_kernel:.2f} s)",
+                 f"{100 * t_kernel / t_plain:.0f} % of the no-bag run's wall"))
+    from bench_kernel import RK4_FLOPS, rhs_flops  # noqa: PLC0415
+    from mrig_sim.dynamics.model import GyroModel  # noqa: PLC0415
+
+    coef = GyroModel.from_parameters(ParameterSet(PARAMS)).flow.packed()
+    flops = rhs_flops(coef)
+    subs = krun.substeps / d                          # RK4 sub-steps per simulated second
+    need = subs * (4 * flops + RK4_FLOPS)             # flops per simulated second
+    achieved = need * d / t_kernel
+    scalar_peak, simd_peak = _peak()
+    rows.append(("  kernel against the core's FP64 peak",
+                 f"{flops} flops/RHS x {4 * subs * d / t_kernel / 1e6:.2f} M RHS/s = "
+                 f"{achieved / 1e9:.2f} GFlop/s",
+                 f"{achieved / scalar_peak:.1%} of the scalar peak "
+                 f"{scalar_peak / 1e9:.1f} GFlop/s ({scalar_peak / need:.0f}x real time "
+                 f"there), {achieved / simd_peak:.1%} of AVX-512 {simd_peak / 1e9:.0f}"))
+    rows.append(("output path alone (rows -> CDR blocks -> rosbags' MCAP storage)",
                  f"{n_out / t_out / 1e3:8.1f} k msgs/s ({d / t_out:.0f}x real time)",
                  f"{100 * t_out / t_bag:.0f} % of the bag run's wall"))
     if isinstance(peer, dict):
@@ -167,6 +233,7 @@ def main(argv=None) -> int:
                      f"{f_bag / f_peer / 10:.3f}"))
         rows.append(("  kernel whole run / imusim", f"{d / t_kernel / f_peer:8.2f}",
                      f"ratio to 10: {d / t_kernel / f_peer / 10:.3f}"))
+        rows.append(("  per-sample path / imusim", f"{d_ps / t_ps / f_peer:8.2f}", ""))
     else:
         rows.append(("imusim (peer)", peer, ""))
     if not args.no_node:

@@ -160,3 +160,45 @@ def test_bag_blocks_equal_the_per_sample_bag_byte_for_byte(monkeypatch, tmp_path
     assert ((tmp_path / "ref" / "bag" / "metadata.yaml").read_text()
             == (tmp_path / "new" / "bag" / "metadata.yaml").read_text())
     assert math.isfinite(new.final_estimated_angle)
+
+
+@pytest.mark.parametrize("pipeline", [True, False])
+def test_worker_thread_pipeline_gives_the_same_numbers(monkeypatch, pipeline):
+    """The next block's kernel in a worker thread or in the caller: the same run, in blocks
+    small enough that several overlap."""
+    import mrig_sim.sensor.batch_readout as br
+
+    params = _params({"excitation.voltage_noise_density": 1e-6})
+    prof = parse_profile("steps:0@0,1@0.0305,-0.5@0.07")
+    monkeypatch.setattr(br, "PIPELINE", False)
+    ref = np.concatenate([b.outputs for b in BatchSamples(params, prof, 0.2, 1000.0).blocks()])
+    monkeypatch.setattr(br, "PIPELINE", pipeline)
+    new = np.concatenate([b.outputs for b in BatchSamples(params, prof, 0.2, 1000.0).blocks(
+        size=17)])
+    assert np.array_equal(ref, new)
+
+
+def test_stale_numba_cache_of_an_inlining_module_is_dropped(tmp_path):
+    """A cached function that inlines a newer source is deleted at import (numba itself
+    checks only the caller's own file)."""
+    import os
+    import time as _time
+
+    pkg = tmp_path / "sensor"
+    (pkg / "__pycache__").mkdir(parents=True)
+    mod, dep = pkg / "mod.py", tmp_path / "dep.py"
+    mod.write_text("x = 1\n")
+    cache = pkg / "__pycache__"
+    cached = [cache / "mod.f-1.py311.nbi", cache / "mod.f-1.py311.1.nbc"]
+    for f in cached:
+        f.write_bytes(b"")
+    dep.write_text("y = 1\n")
+    old = _time.time() - 100
+    os.utime(dep, (old, old))
+    assert rk.drop_stale_cache(str(mod), [str(dep)]) == 0          # dependency older: kept
+    assert all(f.exists() for f in cached)
+    os.utime(dep, None)                                              # edited now
+    for f in cached:
+        os.utime(f, (old + 50, old + 50))
+    assert rk.drop_stale_cache(str(mod), [str(dep)]) == 2
+    assert not any(f.exists() for f in cached)

@@ -36,31 +36,22 @@ from .profiles import RateProfile
 
 def output_times(duration: float, output_rate: float) -> np.ndarray:
     """The sample stamps [s] of ``simulate`` (integer nanoseconds, as the bag's)."""
-    n_out = int(math.floor(duration * output_rate + 1e-9))
-    period_ns = 1e9 / output_rate
-    return np.array([int(round(k * period_ns)) / 1e9 for k in range(n_out + 1)])
+    from .batch_readout import output_stamps  # noqa: PLC0415 - it imports this module
+
+    return output_stamps(duration, output_rate) / 1e9
 
 
 def run_segments(profile: RateProfile, times: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(dt, rate_start, rate_end, output row) of every step of a run: the segments of
     :class:`~mrig_sim.node.inputs.ProfileRateInput` between consecutive stamps (row k after
-    the last segment of interval k; -1 otherwise)."""
-    from mrig_sim.node.inputs import ProfileRateInput  # noqa: PLC0415 - pure Python
+    the last segment of interval k; -1 otherwise); vectorised,
+    :func:`mrig_sim.sensor.batch_readout.block_segments` (the same floats)."""
+    from .batch_readout import block_segments  # noqa: PLC0415 - it imports this module
 
-    source = ProfileRateInput(profile, origin=0.0)
-    dts: list[float] = []
-    r0s: list[float] = []
-    r1s: list[float] = []
-    rows: list[int] = []
-    for k in range(1, len(times)):
-        segs = source.segments(float(times[k - 1]), float(times[k]))
-        for i, (t0, t1, r0, r1) in enumerate(segs):
-            dts.append(t1 - t0)
-            r0s.append(r0)
-            r1s.append(r1)
-            rows.append(k if i == len(segs) - 1 else -1)
-    return (np.array(dts), np.array(r0s), np.array(r1s), np.array(rows, dtype=np.int64))
+    dt, r0, r1, interval = block_segments(profile, np.asarray(times, dtype=float))
+    rows = np.where(interval >= 0, interval + 1, -1).astype(np.int64)
+    return dt, r0, r1, rows
 
 
 @dataclass(frozen=True)

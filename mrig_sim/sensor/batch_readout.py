@@ -27,6 +27,7 @@ step ``GyroCore`` per sample.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 
@@ -44,8 +45,24 @@ from .core import THERMAL_STREAM, VOLTAGE_STREAM, GyroCore
 from .profiles import RateProfile
 
 NS = 1_000_000_000
-#: output samples per block (memory: ~300 bytes per sample)
-BLOCK_SAMPLES = 100_000
+#: output samples per block (memory: ~300 bytes per sample); the slow flow of block i + 1 is
+#: integrated in a worker thread (the kernel call releases the GIL) while block i is read out
+#: and written
+BLOCK_SAMPLES = 10_000
+
+#: integrate the next block in a worker thread (False: in the calling thread; same numbers)
+PIPELINE = True
+
+rk.drop_stale_cache(__file__, (*rk.DYNAMICS_DEPENDENCIES, rk.__file__))
+
+
+@numba.njit(cache=True, nogil=True)
+def _integrate_segments(x, cache, counters, coef, gcoef, max_step, seg_dt, seg_r0, seg_r1,
+                        seg_out, out_states, diff_t, rng_t, sigma_v, rng_v):
+    """:func:`mrig_sim.dynamics.kernel.integrate_segments` (no sub-step cap) without the GIL."""
+    return kernel.integrate_segments(x, cache, counters, coef, gcoef, max_step, seg_dt, seg_r0,
+                                     seg_r1, seg_out, out_states, -1, diff_t, rng_t, sigma_v,
+                                     rng_v)
 
 
 def supported(model: GyroModel, params: ParameterSet) -> str | None:
@@ -224,6 +241,8 @@ class BatchSamples:
         self._cache = np.zeros(4)
         self._counters = np.zeros(5)
         self.substeps = 0
+        #: wall time [s] spent so far: segments + sums (numpy), kernel, readout
+        self.wall = {"segments": 0.0, "kernel": 0.0, "readout": 0.0}
 
     @property
     def samples(self) -> int:
@@ -232,62 +251,93 @@ class BatchSamples:
     def _factor(self, xhat: np.ndarray) -> float:
         return angle_diffusion_factor(self.core.model.flow, xhat, self._diffusion)
 
+    def _integrate(self, lo: int, k1: int, first: int):
+        """The kernel over the intervals ending at samples ``lo + 1 .. k1 - 1`` (worker
+        thread): (dt, r0, r1, rows, states at those samples, codes, wall split)."""
+        times = self.stamps_ns[lo:k1] / 1e9
+        w0 = time.perf_counter()
+        dt, r0, r1, rows = block_segments(self.profile, times)
+        out = np.empty((k1 - lo - 1, 4))
+        w1 = time.perf_counter()
+        codes = _integrate_segments(
+            self._x, self._cache, self._counters, self.core.model.flow.packed(), self._gcoef,
+            self.core.model.max_step, dt, r0, r1, rows, out, self._diff_t, self._rng_t,
+            self._sigma_v, self._rng_v)
+        return dt, r0, r1, rows, out, codes, w1 - w0, time.perf_counter() - w1
+
     def blocks(self, size: int = BLOCK_SAMPLES,
                ends: Sequence[int] | None = None) -> Iterator[SampleBlock]:
         """Every sample of the run, ``size`` at a time (or ending before each index of the
         increasing ``ends``, the last one the number of samples), in order (a generator: the
         run's state advances as the blocks are taken)."""
+        from concurrent.futures import ThreadPoolExecutor  # noqa: PLC0415
+
         core, gyro = self.core, self.core.model
         coef = gyro.flow.packed()
         arw = float(self.params["noise.angle_random_walk"])
-        times_all = self.stamps_ns / 1e9
-        clock = since = true_angle = noise = 0.0
-        n_all = len(times_all)
+        n_all = self.samples
         if ends is None:
             ends = list(range(size, n_all, size)) + [n_all]
-        k0 = 0
-        for k1 in ends:
-            n = k1 - k0
-            states = np.empty((n, 4))
-            inputs = np.zeros((n, len(rk.INPUT_FIELDS)))
-            angles = np.empty(n)
-            first = 0
-            if k0 == 0:                  # sample 0: the state at t = 0 before any step
-                states[0] = self._x
-                angles[0] = 0.0
-                first = 1
-            lo = max(k0 - 1, 0)
-            dt, r0, r1, rows = block_segments(self.profile, times_all[lo:k1])
-            out = np.empty((n - first, 4))
-            codes = kernel.integrate_segments(
-                self._x, self._cache, self._counters, coef, self._gcoef, gyro.max_step, dt,
-                r0, r1, rows, out, -1, self._diff_t, self._rng_t, self._sigma_v, self._rng_v)
-            states[first:] = out
-            last = rows >= 0
-            # GyroCore.advance's sums, segment by segment in order
-            clocks = np.cumsum(np.concatenate(([clock], dt)))[1:]
-            sinces = np.cumsum(np.concatenate(([since], dt)))[1:]
-            truths = np.cumsum(np.concatenate(([true_angle], 0.5 * (r0 + r1) * dt)))[1:]
-            inc = np.zeros(len(dt))
-            if arw > 0.0:
-                pos = dt > 0.0
-                z = core._rng.standard_normal(int(np.count_nonzero(pos)))
-                inc[pos] = arw * np.sqrt(dt[pos]) * z
-            noises = np.cumsum(np.concatenate(([noise], inc)))[1:]
-            sel = slice(first, n)
-            inputs[sel, rk.I_TIME] = clocks[last]
-            inputs[sel, rk.I_SINCE] = sinces[last]
-            inputs[sel, rk.I_NOISE] = noises[last]
-            inputs[sel, rk.I_RATE] = r1[last]
-            inputs[sel, rk.I_CONTACT] = (codes[last] == kernel.CONTACT).astype(float)
-            angles[first:] = truths[last]
-            if len(dt):
-                clock, since, true_angle, noise = clocks[-1], sinces[-1], truths[-1], noises[-1]
-            outputs = rk.run_readout(states, inputs, core._cfg, coef, core._rs,
-                                     core._normals, self._factor)
-            self.substeps = int(self._counters[1])
-            yield SampleBlock(k0, self.stamps_ns[k0:k1], states, inputs, outputs, angles)
-            k0 = k1
+        starts = [0, *ends[:-1]]
+        clock = since = true_angle = noise = 0.0
+
+        def submit(pool, i):
+            k0 = starts[i]
+            args = (max(k0 - 1, 0), ends[i], 1 if k0 == 0 else 0)
+            if not PIPELINE:
+                from concurrent.futures import Future  # noqa: PLC0415
+
+                done: Future = Future()
+                done.set_result(self._integrate(*args))
+                return done
+            return pool.submit(self._integrate, *args)
+
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="mrig batch kernel") as pool:
+            pending = submit(pool, 0)
+            for i, (k0, k1) in enumerate(zip(starts, ends, strict=True)):
+                dt, r0, r1, rows, out, codes, w_seg, w_kernel = pending.result()
+                if i + 1 < len(ends):          # the next block's slow flow, meanwhile
+                    pending = submit(pool, i + 1)
+                w2 = time.perf_counter()
+                n = k1 - k0
+                first = 1 if k0 == 0 else 0
+                states = np.empty((n, 4))
+                inputs = np.zeros((n, len(rk.INPUT_FIELDS)))
+                angles = np.empty(n)
+                if first:                # sample 0: the state at t = 0 before any step
+                    states[0] = gyro.initial_state()
+                    angles[0] = 0.0
+                states[first:] = out
+                last = rows >= 0
+                # GyroCore.advance's sums, segment by segment in order
+                clocks = np.cumsum(np.concatenate(([clock], dt)))[1:]
+                sinces = np.cumsum(np.concatenate(([since], dt)))[1:]
+                truths = np.cumsum(np.concatenate(([true_angle], 0.5 * (r0 + r1) * dt)))[1:]
+                inc = np.zeros(len(dt))
+                if arw > 0.0:
+                    pos = dt > 0.0
+                    z = core._rng.standard_normal(int(np.count_nonzero(pos)))
+                    inc[pos] = arw * np.sqrt(dt[pos]) * z
+                noises = np.cumsum(np.concatenate(([noise], inc)))[1:]
+                sel = slice(first, n)
+                inputs[sel, rk.I_TIME] = clocks[last]
+                inputs[sel, rk.I_SINCE] = sinces[last]
+                inputs[sel, rk.I_NOISE] = noises[last]
+                inputs[sel, rk.I_RATE] = r1[last]
+                inputs[sel, rk.I_CONTACT] = (codes[last] == kernel.CONTACT).astype(float)
+                angles[first:] = truths[last]
+                if len(dt):
+                    clock, since, true_angle, noise = (clocks[-1], sinces[-1], truths[-1],
+                                                       noises[-1])
+                w3 = time.perf_counter()
+                outputs = rk.run_readout(states, inputs, core._cfg, coef, core._rs,
+                                         core._normals, self._factor)
+                w4 = time.perf_counter()
+                self.wall["segments"] += w_seg + (w3 - w2)
+                self.wall["kernel"] += w_kernel
+                self.wall["readout"] += w4 - w3
+                self.substeps = int(self._counters[1])
+                yield SampleBlock(k0, self.stamps_ns[k0:k1], states, inputs, outputs, angles)
 
 
 @numba.njit(cache=True)

@@ -162,6 +162,7 @@ class GyroCore:
         """Diffusion of the SDE and the pick-off chain for the current parameters/model."""
         self._bias.configure(float(self._params["noise.bias_instability"]),
                              float(self._params["noise.rate_random_walk"]))
+        self._arw = float(self._params["noise.angle_random_walk"])    # [rad/s^0.5]
         self._diffusion = thermal_diffusion(self._model, self._params)
         self._stepper.set_diffusion(self._diffusion, self._thermal_rng)
         v_n = float(self._params["excitation.voltage_noise_density"])
@@ -326,7 +327,7 @@ class GyroCore:
         self._since_reset += dt
         self.true_angle += 0.5 * (rate + r1) * dt
         self._last_rate = r1
-        arw = float(self._params["noise.angle_random_walk"])
+        arw = self._arw
         if arw > 0.0 and dt > 0.0:
             self._noise_angle += arw * math.sqrt(dt) * float(self._rng.standard_normal())
         if self._bias.enabled:

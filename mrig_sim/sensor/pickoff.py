@@ -25,7 +25,8 @@ What the sensor really measures (docs/model.md section 12):
   ``var = S_i pi B / G^2`` -- the same statistics at any output rate.  The filter's signal lag
   (1/(2 pi B), 1.6 ms at 100 Hz) is not applied to the slow state: the slow state itself moves
   on the slow flow's time scales (~ms), and the lag is left out so that noise-free runs stay
-  the model's exact output.
+  the model's exact output.  (The AR(1) recursion itself is
+  :func:`mrig_sim.sensor.readout_kernel.channel_noise`.)
 * **Angle.**  The estimator is the same as for the true state (pattern angle of the estimated
   (a, m, b, n), :mod:`mrig_sim.dynamics.orbital`); for a standing wave of amplitude r the
   angle error is ``n_b / r``: the output noise grows as the amplitude falls.
@@ -36,7 +37,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
 
 #: vacuum permittivity [F/m] (CODATA 2018)
 EPSILON_0 = 8.8541878128e-12
@@ -120,47 +120,3 @@ class PickoffChain:
     def angle_variance(self, amplitude: float, eta: float) -> float:
         """Per-sample variance [rad^2] of the rotation-angle estimate at major axis r."""
         return self.channel_variance / (amplitude * amplitude * eta * eta)
-
-
-class ChannelNoise:
-    """The four demodulated channel noises as AR(1) processes (seeded generator)."""
-
-    def __init__(self, chain: PickoffChain, rng: np.random.Generator) -> None:
-        self._rng = rng
-        self._n = (0.0, 0.0, 0.0, 0.0)
-        self._started = False
-        self.chain = chain
-
-    @property
-    def chain(self) -> PickoffChain:
-        return self._chain
-
-    @chain.setter
-    def chain(self, chain: PickoffChain) -> None:
-        self._chain = chain
-        self._var = chain.channel_variance
-        self._dt_key: float | None = None
-
-    def reset(self) -> None:
-        self._started = False
-        self._n = (0.0, 0.0, 0.0, 0.0)
-
-    def sample(self, dt: float) -> tuple[float, float, float, float]:
-        """Noise [gap fraction] of (a, m, b, n) for a sample dt [s] after the previous one."""
-        var = self._var
-        if var <= 0.0:
-            return (0.0, 0.0, 0.0, 0.0)
-        z0, z1, z2, z3 = self._rng.standard_normal(4).tolist()
-        if not self._started:                     # stationary start
-            sd = math.sqrt(var)
-            self._n = (sd * z0, sd * z1, sd * z2, sd * z3)
-            self._started = True
-            return self._n
-        if self._dt_key != dt:
-            phi = self._chain.correlation(max(dt, 0.0))
-            self._phi, self._sd, self._dt_key = phi, math.sqrt(var * (1.0 - phi * phi)), dt
-        phi, sd = self._phi, self._sd
-        n0, n1, n2, n3 = self._n
-        self._n = (phi * n0 + sd * z0, phi * n1 + sd * z1, phi * n2 + sd * z2,
-                   phi * n3 + sd * z3)
-        return self._n

@@ -15,13 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mrig_sim.dynamics.orbital import (
-    PatternAngleUnwrapper,
-    orbital_elements,
-    orbital_elements_array,
-    rim_amplitude,
-    rim_amplitude_array,
-)
+from mrig_sim.dynamics.orbital import orbital_elements_array, rim_amplitude_array
 
 #: rim maximum (major semi-axis r) above this fraction of the gap raises a warning
 NEAR_GAP_FRACTION = 0.8
@@ -46,53 +40,10 @@ class Reading:
     contact_amplitude: float   # rim maximum over rim and fast phase = r (orientation-free)
 
 
-class GyroReadout:
-    """Turns slow states into readings; keep one per run (or per reset)."""
-
-    def __init__(self, eta: float, mode_number: int, state: np.ndarray) -> None:
-        if eta == 0.0:
-            raise ValueError("eta = 0: the pattern does not precess, no rotation readout")
-        self.eta = float(eta)
-        self.mode_number = int(mode_number)
-        self._unwrap = PatternAngleUnwrapper()
-        self.reset(state)
-
-    def reset(self, state: np.ndarray, time: float | None = None) -> None:
-        """Zero the angle estimate at ``state`` (power-on or ~/reset)."""
-        self.theta0 = self._unwrap.reset(orbital_elements(state).wrapped_angle)
-        self._last_angle = 0.0
-        self._last_time = time
-
-    def set_eta(self, eta: float) -> None:
-        """New scale factor (geometry change) without a jump of the angle estimate."""
-        if eta == 0.0:
-            raise ValueError("eta = 0: no rotation readout")
-        current = (self._unwrap.value - self.theta0) / self.eta
-        self.eta = float(eta)
-        self.theta0 = self._unwrap.value - current * self.eta
-
-    def update(self, state: np.ndarray, time: float, instantaneous_rate: float = 0.0,
-               angle_noise: float = 0.0) -> Reading:
-        """Reading at ``time`` [s]; the rate is the angle change since the previous update
-        (``instantaneous_rate`` [rad/s] is used for the first sample after a reset).
-        ``angle_noise`` [rad] is added to the angle estimate (and so enters the rate)."""
-        el = orbital_elements(state)
-        theta = self._unwrap.update(el.wrapped_angle)
-        angle = (theta - self.theta0) / self.eta + angle_noise
-        if self._last_time is not None and time > self._last_time:
-            rate = (angle - self._last_angle) / (time - self._last_time)
-        else:
-            rate = instantaneous_rate
-        self._last_angle, self._last_time = angle, time
-        return Reading(major=el.major, quadrature=el.quadrature, energy=el.energy,
-                       momentum=el.momentum, modal_angle=theta,
-                       physical_angle=theta / self.mode_number, estimated_angle=angle,
-                       estimated_rate=rate, contact_amplitude=rim_amplitude(state))
-
-
 def readout_arrays(states: np.ndarray, times: np.ndarray, eta: float,
                    first_rate: float = 0.0) -> dict[str, np.ndarray]:
-    """The readout of a whole run at once (vectorised :class:`GyroReadout`, no noise).
+    """The noise-free readout of a whole run at once (``--model full``; the averaged model's
+    readout with its noise and validity is :mod:`mrig_sim.sensor.readout_kernel`).
 
     ``states`` (N, 4) at ``times`` (N,) [s]; the estimate is zeroed at the first sample;
     ``first_rate`` [rad/s] is the rate output of the first sample.  Returns the orbital

@@ -25,11 +25,51 @@ Arrays (float64): ``cfg`` (the chain's constants for a parameter set, :data:`CFG
 from __future__ import annotations
 
 import math
+import os
+from collections.abc import Sequence
+from pathlib import Path
 
 import numba
 import numpy as np
 
+import mrig_sim.dynamics as _dynamics
 from mrig_sim.dynamics.terms import flow_rhs
+
+#: the compiled code of this package that njit functions here and in batch_readout.py
+#: inline (numba's cache is keyed on the caller's own source file only)
+DYNAMICS_DEPENDENCIES = tuple(str(Path(_dynamics.__file__).with_name(n)) for n in (
+    "terms.py", "exact_electrostatics.py", "control.py", "kernel.py"))
+
+
+def drop_stale_cache(module_file: str, dependencies: Sequence[str]) -> int:
+    """Delete numba's cached code of ``module_file`` when a source it inlines is newer than
+    it (numba would load the stale code: it checks the caller's own file only); called at
+    import, before any function is compiled or loaded.  Returns the files removed."""
+    src = Path(module_file)
+    stem = src.stem
+    places = [src.parent / "__pycache__"]
+    root = os.environ.get("NUMBA_CACHE_DIR")
+    if root:
+        places += [p for p in Path(root).rglob("__pycache__")] + [Path(root)]
+    files = [f for d in places if d.is_dir() for f in d.glob(f"{stem}.*.nb[ic]")
+             if "sensor" in str(f.parent)]
+    if not files:
+        return 0
+    newest = max((os.stat(d).st_mtime for d in dependencies if os.path.exists(d)),
+                 default=0.0)
+    if newest <= min(f.stat().st_mtime for f in files):
+        return 0
+    removed = 0
+    for f in files:
+        try:
+            f.unlink()
+            removed += 1
+        except OSError:
+            pass
+    return removed
+
+
+drop_stale_cache(__file__, DYNAMICS_DEPENDENCIES)
 
 #: validity codes (index into VALIDITY)
 VALIDITY = ("ok", "start-up", "decayed", "clipped", "contact", "overrun")
@@ -319,7 +359,7 @@ def sample_step(x, inp, cfg, coef, rs, zb, zc, out, resume):
     return 0
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def readout_run(start, resume, states, inputs, cfg, coef, rs, zb, zc, outputs):
     """:func:`sample_step` for samples ``start, start + 1, ...`` of a run (``states`` (N, 4),
     ``inputs`` (N, len(INPUT_FIELDS)), ``outputs`` (N, len(OUTPUT_FIELDS))); ``resume``: the

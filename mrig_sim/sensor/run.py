@@ -135,7 +135,7 @@ def simulate(params: Mapping[str, object], profile: RateProfile, duration: float
     Stops early with status ``contact`` when the rim reaches the electrodes.  ``progress``
     (if given) is called with the simulated time after every output sample.  The readout
     (pattern angle, estimates, elements) is computed for all samples at the end, vectorised;
-    it is the same arithmetic as :class:`~mrig_sim.sensor.readout.GyroReadout`.
+    ``model="full"``: the noise-free readout of :func:`~mrig_sim.sensor.readout.readout_arrays`.
     ``basis`` (optional) is a Ritz reduction to reuse when the structure matches.
     """
     if not (math.isfinite(duration) and duration > 0):
