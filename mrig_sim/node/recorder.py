@@ -71,15 +71,17 @@ class StepBlock:
         return sum(len(v) for v in self.stamps.values())
 
     def payloads(self, types: Mapping[str, str], layouts: dict[tuple[str, str], StampedLayout]):
-        """(key, CDR payloads, stamps) per topic key; ``types`` maps a key to its type."""
+        """(key, CDR payloads (n, size) uint8, stamps (n,) int64) per topic key, in the order
+        the keys were first added; ``types`` maps a key to its type."""
         for key, stamps in self.stamps.items():
             msg_type = types[key]
             layout = layouts.get((msg_type, self.frame_id))
             if layout is None:
                 layout = layouts[(msg_type, self.frame_id)] = StampedLayout.of(msg_type,
                                                                              self.frame_id)
-            yield key, layout.build(np.asarray(stamps, dtype=np.int64),
-                                    np.asarray(self.rows[key], dtype=np.float64)), stamps
+            t_ns = np.asarray(stamps, dtype=np.int64)
+            yield key, layout.build_block(t_ns, np.asarray(self.rows[key],
+                                                           dtype=np.float64)), t_ns
 
 
 class NodeRecorder:
@@ -254,7 +256,7 @@ class NodeRecorder:
         if kind == "block":
             block = item[1]
             for key, payloads, stamps in block.payloads(self._types, self._layouts):
-                writer.write_many(self.names[key], payloads, stamps)
+                writer.write_block(self.names[key], payloads, stamps)
                 self.counts[key] = self.counts.get(key, 0) + len(payloads)
         elif kind == "msg":
             _, topic, msg, t_ns, key = item

@@ -239,7 +239,7 @@ def write_batch_bag(path: str | Path, params: Mapping[str, object], profile: Rat
         nonlocal block
         written = 0
         for key, payloads, stamps in block.payloads(types, layouts):
-            writer.write_many(names[key], payloads, stamps)
+            writer.write_block(names[key], payloads, stamps)
             written += len(payloads)
         block = StepBlock(frame)
         return written
