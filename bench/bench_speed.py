@@ -65,6 +65,14 @@ def _no_bag(duration: float, tmp: Path) -> float:
     return time.perf_counter() - start
 
 
+def _csv(duration: float, tmp: Path) -> float:
+    """``simulate --csv``'s text output of the same run (np.savetxt, %.17g), timed alone."""
+    res = simulate(ParameterSet(PARAMS), parse_profile(PROFILE), duration, 1000.0)
+    start = time.perf_counter()
+    np.savetxt(tmp / "run.csv", res.csv_rows(), delimiter=",", fmt="%.17g")
+    return time.perf_counter() - start
+
+
 def _per_sample(duration: float) -> float:
     os.environ[BATCH_ENV] = "per-sample"
     try:
@@ -175,6 +183,7 @@ def main(argv=None) -> int:
         split_plain = dict(runs[-1].wall)
         t_bag, n_msgs, n_bytes = _bag(d, tmp)
         split_bag = dict(runs[-1].wall)
+        t_csv = _csv(d / 4, tmp)
         d_ps = max(1.0, d / 10)
         t_ps = _per_sample(d_ps)
         _kernel_run(1.0)                     # numba cache load, not timed
@@ -185,20 +194,21 @@ def main(argv=None) -> int:
     f_plain, f_bag = d / t_plain, d / t_bag
 
     def split(parts: dict, total: float) -> str:
-        rest = total - sum(parts.values())
-        return ", ".join(f"{k} {100 * v / total:.0f} %" for k, v in parts.items()) + \
-            f", rest {100 * rest / total:.0f} %"
+        return (f"kernel {100 * parts['kernel'] / total:.0f} % (worker thread, overlapped "
+                f"with the rest), readout {100 * parts['readout'] / total:.0f} %, segments "
+                f"and sums {100 * parts['segments'] / total:.0f} % of the wall")
 
     rows.append(("simulate --json/--csv (compiled whole run; arrays + npz)",
                  f"{f_plain:8.1f}x real time ({t_plain:.2f} s)",
                  f"target 1000x: ratio {f_plain / 1000:.3f}"))
     rows.append(("  its wall time", split(split_plain, t_plain), ""))
+    rows.append(("  + --csv text (np.savetxt %.17g of the same columns, alone)",
+                 f"{d / 4 / t_csv:8.1f}x real time", f"no bag with CSV: "
+                 f"{1 / (1 / f_plain + t_csv / (d / 4)):.1f}x real time"))
     rows.append(("simulate --out (bag: Imu 1 kHz, resonator/* 100 Hz, angular_rate, diag.)",
                  f"{f_bag:8.1f}x real time ({t_bag:.2f} s; {n_msgs} msgs, "
                  f"{n_bytes / 2**20:.1f} MiB)", f"target 300x: ratio {f_bag / 300:.3f}"))
-    whole = sum(split_bag.values())
-    rows.append(("  its wall time", split(split_bag, t_bag) + f" (rest: rows -> CDR -> MCAP, "
-                 f"{(t_bag - whole) / n_msgs * 1e6:.2f} us/msg)", ""))
+    rows.append(("  its wall time", split(split_bag, t_bag), ""))
     rows.append((f"simulate, per-sample path (GyroCore per sample, the node's; {d_ps:g} s)",
                  f"{d_ps / t_ps:8.1f}x real time ({t_ps:.2f} s)",
                  f"the compiled whole run is {f_plain / (d_ps / t_ps):.1f}x faster"))
@@ -221,7 +231,8 @@ def main(argv=None) -> int:
                  f"{scalar_peak / 1e9:.1f} GFlop/s ({scalar_peak / need:.0f}x real time "
                  f"there), {achieved / simd_peak:.1%} of AVX-512 {simd_peak / 1e9:.0f}"))
     rows.append(("output path alone (rows -> CDR blocks -> rosbags' MCAP storage)",
-                 f"{n_out / t_out / 1e3:8.1f} k msgs/s ({d / t_out:.0f}x real time)",
+                 f"{n_out / t_out / 1e3:8.1f} k msgs/s, {t_out / n_out * 1e6:.2f} us/msg "
+                 f"({d / t_out:.0f}x real time)",
                  f"{100 * t_out / t_bag:.0f} % of the bag run's wall"))
     if isinstance(peer, dict):
         f_peer = peer["real_time_factor"]
