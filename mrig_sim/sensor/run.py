@@ -222,10 +222,14 @@ def _simulate_blocks(pset: ParameterSet, gyro: GyroModel, profile: RateProfile,
     run = BatchSamples(pset, profile, duration, output_rate, model=gyro)
     cols: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
     status = "ok"
+    # the output columns RunResult keeps (a copy per block: the rest is freed)
+    keep = [rk.O_THETA, rk.O_MAJOR, rk.O_QUAD, rk.O_ENERGY, rk.O_ANGLE, rk.O_RATE,
+            rk.O_CONTACT, rk.O_RATE_VAR, rk.O_ANGLE_VAR, rk.O_VALIDITY]
+    at = {c: i for i, c in enumerate(keep)}
     for block in run.blocks():
         contact = np.nonzero(block.contact)[0]
         stop = int(contact[0]) + 1 if len(contact) else len(block.stamps_ns)
-        cols.append((block.time[:stop], block.state[:stop], block.outputs[:stop]))
+        cols.append((block.time[:stop], block.state[:stop], block.outputs[:stop, keep]))
         if progress is not None:
             progress(float(block.time[stop - 1]))
         if len(contact):
@@ -234,14 +238,19 @@ def _simulate_blocks(pset: ParameterSet, gyro: GyroModel, profile: RateProfile,
     t = np.concatenate([c[0] for c in cols])
     states = np.concatenate([c[1] for c in cols])
     o = np.concatenate([c[2] for c in cols])
+    del cols
+
+    def col(c: int) -> np.ndarray:
+        return np.ascontiguousarray(o[:, at[c]])
+
     res = RunResult(
         model=gyro, profile=profile, time=t, true_rate=profile_rates(profile, t),
-        true_angle=profile_angles(profile, t), state=states, modal_angle=o[:, rk.O_THETA],
-        major=o[:, rk.O_MAJOR], quadrature=o[:, rk.O_QUAD], energy=o[:, rk.O_ENERGY],
-        estimated_angle=o[:, rk.O_ANGLE], estimated_rate=o[:, rk.O_RATE],
-        contact_amplitude=o[:, rk.O_CONTACT], status=status, message="",
-        rate_variance=o[:, rk.O_RATE_VAR], angle_variance=o[:, rk.O_ANGLE_VAR],
-        valid=o[:, rk.O_VALIDITY] == rk.V_OK)
+        true_angle=profile_angles(profile, t), state=states, modal_angle=col(rk.O_THETA),
+        major=col(rk.O_MAJOR), quadrature=col(rk.O_QUAD), energy=col(rk.O_ENERGY),
+        estimated_angle=col(rk.O_ANGLE), estimated_rate=col(rk.O_RATE),
+        contact_amplitude=col(rk.O_CONTACT), status=status, message="",
+        rate_variance=col(rk.O_RATE_VAR), angle_variance=col(rk.O_ANGLE_VAR),
+        valid=o[:, at[rk.O_VALIDITY]] == rk.V_OK)
     _finish(res, duration)
     res.summary["control"] = run.core.control_state()
     return res
