@@ -52,8 +52,8 @@ def _spec(**protocol):
 @pytest.mark.parametrize("mode", ["open_loop", "whole_angle"])
 def test_chunk_states_and_modal_angle_are_simulates(mode):
     """Three disks in one call: one nominal, one as-fabricated, one pumped at ac 40 V (open
-    loop: contact): states, sample count, status and the readout's modal angle and major axis of
-    ``simulate`` exactly."""
+    loop: contact): states, sample count, status and the readout's modal angle of ``simulate``
+    exactly, its major axis within 1 ulp."""
     profile = parse_profile("steps:0@0,1@0.1,-2@0.2", 0.3)
     psets = [ParameterSet({"seed": 11, "control.mode": mode}),
              ParameterSet({"seed": 12, "control.mode": mode, "defects.density_amplitude": 3e-5,
@@ -70,7 +70,10 @@ def test_chunk_states_and_modal_angle_are_simulates(mode):
         assert np.array_equal(chunk.states[i, :rows], ref.state)
         theta, major = modal_angles(chunk.states[i], rows, clock, p, g,
                                     chunk.status[i] == "contact")
-        assert np.array_equal(theta, ref.modal_angle) and np.array_equal(major, ref.major)
+        assert np.array_equal(theta, ref.modal_angle)
+        # the major axis within 1 ulp: simulate's readout is compiled (libm hypot), this one
+        # is orbital_elements (CPython's own math.hypot); they differ in the last bit at most
+        np.testing.assert_array_max_ulp(major, ref.major, maxulp=1)
     if mode == "open_loop":      # not vacuous (under whole_angle the amplitude loop holds it)
         assert chunk.status[2] == "contact" and chunk.rows[2] < len(chunk.time)
 
