@@ -124,7 +124,7 @@ def whole_angle_prediction(model) -> PrecessionPrediction:
     c = model.coefficients
     f = c.omega * c.damping_mismatch * float(np.mean(c.damping)) / 4.0
     angle = (c.mode_number * c.damping_angle) % math.pi
-    total = adler_sum((float(f), float(angle)), gap_drift(model))
+    total = adler_sum((float(f), float(angle)), gap_drift(model), pump_anisotropy_drift(model))
     return PrecessionPrediction(model.readout_eta, total[0], total[1],
                                 float(model.control.setpoint), math.nan,
                                 model.scale_factor_correction)
@@ -187,6 +187,50 @@ def gap_drift(model) -> tuple[float, float]:
     if amp < 0.0:
         amp, angle = -amp, angle + 0.5 * math.pi
     return float(amp), float(angle % math.pi)
+
+
+def channel_shape(s2: np.ndarray, exact: bool) -> np.ndarray:
+    """f(s^2) of a 2n rim harmonic's co-energy Phi_2 = Re/Im(z^2) f(|z|^2) (docs/model.md 3.8):
+    1 / (R (1 + R)^2), R = sqrt(1 - s^2) (exact), or its quartic truncation (1 + s^2) / 4."""
+    if not exact:
+        return 0.25 * (1.0 + s2)
+    r = np.sqrt(1.0 - s2)
+    return 1.0 / (r * (1.0 + r) ** 2)
+
+
+def pump_anisotropy_drift(model) -> tuple[float, float]:
+    """(F_p [rad/s] >= 0, theta_p [rad, modal, in [0, pi)]) of the trims' pumped 2n rim
+    harmonic's drift under the loops (docs/model.md 17.10), predicted from the parameters.
+
+    With one meander amplitude for all groups (``excitation.isotropic_pump: false``) the
+    groups' pump coefficients 2 (W + t_g) dW + dW^2 differ, so the 2n rim harmonic
+    v_c cos 2n phi + v_s sin 2n phi of V^2 has a pumped part (the order-2 channels).  Its
+    co-energy e v Re/Im(z^2) f(|z|^2) gives, on the controlled standing wave p = r_set
+    cos(psi - beta) along theta, the force across the pattern 2 e p f(p^2) (v_s cos 2 theta
+    - v_c sin 2 theta), so theta' = F_p sin 2 (theta - theta_p) with
+
+        F_p e^{2 i theta_p} = (omega e / nu) < sin 2u f(r^2 cos^2 u) (v_c + i v_s)(u + beta) >_u.
+
+    The channels' static parts are odd in u and drop (a split: held by the loop); the pump
+    loop's command u_A* moves every group's pump coefficient by the same amount (17.1), so it
+    does not scale the channels and enters only through the operating point (beta, r_set).
+    Zero with zero trims and with the isotropic pump under the exact meander."""
+    system, law = model.system, model.control
+    chans = [ch for ch in system.channels if ch.order == 2]
+    if not chans:
+        return 0.0, 0.0
+    a, m = float(law.operating_point[0]), float(law.operating_point[1])
+    beta, r = math.atan2(m, a), float(law.setpoint)
+    u = 2.0 * math.pi * np.arange(GAP_PSI_POINTS) / GAP_PSI_POINTS
+    weight = np.sin(2.0 * u) * channel_shape(r * r * np.cos(u) ** 2, system.exact)
+    z = 0j
+    for ch in chans:
+        mean = float(np.mean(weight * system.channel_voltage_squared_at(ch, u + beta)))
+        z += 1j * mean if ch.sine else mean
+    z *= system.omega * system.electrostatic / system.nu
+    if z == 0:
+        return 0.0, 0.0
+    return float(abs(z)), float((0.5 * cmath.phase(z)) % math.pi)
 
 
 def whole_angle_arw(model, diffusion: np.ndarray) -> dict[str, float]:
