@@ -118,7 +118,8 @@ def critical_gain(flow: SlowFlow, law: ControlLaw, loop: str, upper: float = 1e6
 def whole_angle_prediction(model) -> PrecessionPrediction:
     """First-order drift law under whole-angle control (docs/model.md 17.5, 17.9): the
     quadrature loop removes the static split's drift, the damping mismatch's (Lynch) and the
-    gap harmonic's pumped anisotropy (:func:`gap_drift`) stay, in vector sum:
+    gap harmonic's pumped anisotropy (:func:`gap_drift`) and, with a common meander amplitude,
+    the trims' pumped anisotropy (:func:`pump_anisotropy_drift`, 17.10) stay, in vector sum:
     theta' = eta_eff Omega + F sin 2 (theta - theta*), Lynch's F = omega delta / (4 Q) at
     theta* = n phi_d; eta_eff = the readout's eta (1 + c) (section 7)."""
     c = model.coefficients
