@@ -76,6 +76,9 @@ def test_pump_anisotropy_vanishes_with_equal_trims_or_the_isotropic_pump():
     # channels' pumped parts are round-off (the same trims give 0.0844 rad/s without it)
     iso = _trimmed([0.01, -0.005, -0.01, 0.005], "excitation.isotropic_pump=true")
     assert pump_anisotropy_drift(iso)[0] < 1e-12
+    # and the slow flow under the loops does not drift either (measured 2.2e-9 rad/s, the
+    # static channels' second-order remainder, against 0.0844 with the common meander)
+    assert _measured_law(iso)[0] < 1e-6
     # the preset's balancing trims (~2 V) under its isotropic pump: 1e-15 against 17 rad/s
     assert pump_anisotropy_drift(_model([]))[0] < 1e-12
 
