@@ -180,12 +180,6 @@ class SlowFlow:
             self.__dict__["_packed"] = pack_flow(self)
         return self.__dict__["_packed"]
 
-    def kernel_coefficients(self) -> np.ndarray | None:
-        """The packed coefficient array of the exact kernel (None for the quartic model)."""
-        if self.kernel() is None:
-            return None
-        return self.exact_coefficients()
-
     def rhs(self, x: np.ndarray, rate: float) -> np.ndarray:
         """dx/dt [1/s] at state x for the base rate ``rate`` [rad/s]."""
         x = np.asarray(x, dtype=float)
