@@ -21,7 +21,8 @@ from mrig_sim.dynamics import control as ctl
 from mrig_sim.dynamics.analytic import rotate_state
 from mrig_sim.dynamics.control_design import adler_sum, gap_drift
 from mrig_sim.dynamics.model import GyroModel
-from mrig_sim.dynamics.orbital import orbital_elements, orbital_elements_array
+from mrig_sim.dynamics.orbital import (PatternAngleUnwrapper, orbital_elements,
+                                       orbital_elements_array)
 from mrig_sim.dynamics.precession import pumped_standing_wave
 from mrig_sim.dynamics.slow_flow import SlowFlow
 from mrig_sim.dynamics.stepper import SlowFlowStepper
@@ -40,24 +41,33 @@ def _model(extra) -> GyroModel:
     return GyroModel.from_parameters(build_parameters(REALISTIC, list(extra)))
 
 
-def _drift(model: GyroModel, theta0: float) -> float:
-    """Modal drift [rad/s] at rest of the slow flow under the loops, started at the ideal
-    operating point turned to ``theta0``: slope of the unwrapped angle after SETTLE."""
+def closed_loop_track(model: GyroModel, theta0: float, rate: float = 0.0,
+                      duration: float = WINDOW) -> tuple[np.ndarray, np.ndarray]:
+    """(t, unwrapped modal angle) of the slow flow under the loops after SETTLE, started at the
+    ideal operating point turned to ``theta0``, true rate ``rate`` [rad/s]."""
     law = model.control
     stepper = SlowFlowStepper(model.flow, rotate_state(np.array(law.operating_point), theta0),
                               max_step=model.max_step)
     stepper.set_control(law, np.array([law.setpoint, 0.0, law.operating_pump, 0.0]))
-    t, unwrapped, prev, ts, ths = 0.0, 0.0, None, [], []
-    while t < SETTLE + WINDOW - 1e-12:
-        stepper.step(DT, 0.0)
+    unwrap = None
+    t, ts, ths = 0.0, [], []
+    while t < SETTLE + duration - 1e-12:
+        stepper.step(DT, rate)
         t += DT
         th = orbital_elements(stepper.state).wrapped_angle
-        unwrapped = th if prev is None else unwrapped + (th - prev) - math.pi * round(
-            (th - prev) / math.pi)
-        prev = th
+        if unwrap is None:
+            unwrap = PatternAngleUnwrapper(th)
+        unwrapped = unwrap.update(th)
         if t > SETTLE:
             ts.append(t)
             ths.append(unwrapped)
+    return np.array(ts), np.array(ths)
+
+
+def _drift(model: GyroModel, theta0: float) -> float:
+    """Modal drift [rad/s] at rest of the slow flow under the loops (slope of the unwrapped
+    angle after SETTLE, :func:`closed_loop_track`)."""
+    ts, ths = closed_loop_track(model, theta0)
     return float(np.polyfit(ts, ths, 1)[0])
 
 

@@ -11,13 +11,10 @@ import math
 
 import numpy as np
 import pytest
-from test_gap_drift import DT, SETTLE, _model
+from test_gap_drift import _model, closed_loop_track
 
-from mrig_sim.dynamics.analytic import rotate_state
 from mrig_sim.dynamics.control_design import pump_anisotropy_drift, whole_angle_prediction
 from mrig_sim.dynamics.model import GyroModel
-from mrig_sim.dynamics.orbital import orbital_elements
-from mrig_sim.dynamics.stepper import SlowFlowStepper
 
 #: the trims alone on the realistic preset, with the common meander amplitude
 TRIMS_ALONE = ["defects.density_amplitude=0", "defects.stiffness_amplitude=0",
@@ -31,34 +28,12 @@ def _trimmed(trims, *extra) -> GyroModel:
     return _model(TRIMS_ALONE + [f"excitation.trim_voltages={list(trims)}", *extra])
 
 
-def _run(model: GyroModel, theta0: float, rate: float, duration: float
-         ) -> tuple[np.ndarray, np.ndarray]:
-    """(t, unwrapped modal angle) of the slow flow under the loops after SETTLE, started at the
-    ideal operating point turned to ``theta0``, true rate ``rate`` [rad/s]."""
-    law = model.control
-    stepper = SlowFlowStepper(model.flow, rotate_state(np.array(law.operating_point), theta0),
-                              max_step=model.max_step)
-    stepper.set_control(law, np.array([law.setpoint, 0.0, law.operating_pump, 0.0]))
-    t, unwrapped, prev, ts, ths = 0.0, 0.0, None, [], []
-    while t < SETTLE + duration - 1e-12:
-        stepper.step(DT, rate)
-        t += DT
-        th = orbital_elements(stepper.state).wrapped_angle
-        unwrapped = th if prev is None else unwrapped + (th - prev) - math.pi * round(
-            (th - prev) / math.pi)
-        prev = th
-        if t > SETTLE:
-            ts.append(t)
-            ths.append(unwrapped)
-    return np.array(ts), np.array(ths)
-
-
 def _measured_law(model: GyroModel, samples: int = 8) -> tuple[float, float, float]:
     """(F, theta*, largest other harmonic) of the simulated drift at rest, each slope fitted
     against the window's mean angle (the pattern moves during the window)."""
     ang, drift = [], []
     for a in np.linspace(0.0, math.pi, samples, endpoint=False):
-        t, th = _run(model, float(a), 0.0, WINDOW)
+        t, th = closed_loop_track(model, float(a), 0.0, WINDOW)
         ang.append(float(np.mean(th)))
         drift.append(float(np.polyfit(t, th, 1)[0]))
     ang = np.array(ang)
@@ -129,10 +104,10 @@ def test_realistic_preset_with_the_common_meander_locks_at_the_predicted_rate():
     lock_in = law.drift_amplitude / eta
     assert 30.0 < lock_in < 33.0
     angle = law.drift_angle
-    t, th = _run(model, angle, 0.9 * lock_in, 1.0)
+    t, th = closed_loop_track(model, angle, 0.9 * lock_in, 1.0)
     assert abs(th[-1] - th[0]) < 0.5 * math.pi          # locked below the lock-in
     rate = 1.15 * lock_in
-    t, th = _run(model, angle, rate, 4.0)
+    t, th = closed_loop_track(model, angle, rate, 4.0)
     measured = _mean_rate(t, th)
     assert measured != 0.0                              # turns above it
     # F from Adler's mean rate sqrt((eta Omega)^2 - F^2): 5 % (measured 2 %, second order)

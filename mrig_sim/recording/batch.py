@@ -134,6 +134,24 @@ def _diagnostic_values(core: GyroCore, sample, published: int) -> list[tuple[str
     ]
 
 
+def _open_topics(writer: BagWriter, names: Mapping[str, str], in_spec, node_name: str,
+                 pset: ParameterSet) -> int:
+    """Add a batch bag's topics (the node's, /parameter_events, the rate input) and write the
+    parameter event of t = 0; returns the number of messages written (1)."""
+    from mrig_sim.node.messages import (  # noqa: PLC0415
+        PARAMETER_EVENTS,
+        TOPICS,
+        parameter_event_message,
+    )
+    for key, spec in TOPICS.items():
+        writer.add_topic(names[key], spec.type_name, spec.bag_qos())
+    writer.add_topic(PARAMETER_EVENTS.name, PARAMETER_EVENTS.type_name,
+                     PARAMETER_EVENTS.bag_qos())
+    writer.add_topic(names["angular_rate"], in_spec.type_name, in_spec.bag_qos())
+    writer.write(PARAMETER_EVENTS.name, parameter_event_message(node_name, 0, new=dict(pset)), 0)
+    return 1
+
+
 def write_batch_bag(path: str | Path, params: Mapping[str, object], profile: RateProfile,
                     duration: float, output_rate: float | None = None, *,
                     progress: Callable[[float], None] | None = None,
@@ -245,14 +263,7 @@ def write_batch_bag(path: str | Path, params: Mapping[str, object], profile: Rat
         return written
 
     try:
-        for key, spec in TOPICS.items():
-            writer.add_topic(names[key], spec.type_name, spec.bag_qos())
-        writer.add_topic(PARAMETER_EVENTS.name, PARAMETER_EVENTS.type_name,
-                         PARAMETER_EVENTS.bag_qos())
-        writer.add_topic(names["angular_rate"], in_spec.type_name, in_spec.bag_qos())
-        writer.write(PARAMETER_EVENTS.name,
-                     parameter_event_message(node_name, 0, new=dict(pset)), 0)
-        count += 1
+        count += _open_topics(writer, names, in_spec, node_name, pset)
         t_prev = 0.0
         for k in range(n_out + 1):
             t_ns = int(round(k * period_ns))
@@ -311,11 +322,9 @@ def _write_blocks(path: str | Path, pset: ParameterSet, profile: RateProfile,
     as arrays, per simulated second, then CDR payloads with numpy -- the same messages in the
     same order as the per-sample loop (byte-identical bags, ``test/test_batch_readout.py``)."""
     from mrig_sim.node.messages import (  # noqa: PLC0415
-        PARAMETER_EVENTS,
         RATE_INPUT_TYPES,
         TOPICS,
         diagnostics_message,
-        parameter_event_message,
     )
     from mrig_sim.recording.payloads import StampedLayout  # noqa: PLC0415
     from mrig_sim.sensor import readout_kernel as rk  # noqa: PLC0415
@@ -370,14 +379,7 @@ def _write_blocks(path: str | Path, pset: ParameterSet, profile: RateProfile,
     status = "ok"
     writer = BagWriter(path, custom_data=custom, compression=compression)
     try:
-        for key, spec in TOPICS.items():
-            writer.add_topic(names[key], spec.type_name, spec.bag_qos())
-        writer.add_topic(PARAMETER_EVENTS.name, PARAMETER_EVENTS.type_name,
-                         PARAMETER_EVENTS.bag_qos())
-        writer.add_topic(names["angular_rate"], in_spec.type_name, in_spec.bag_qos())
-        writer.write(PARAMETER_EVENTS.name,
-                     parameter_event_message(node_name, 0, new=dict(pset)), 0)
-        count += 1
+        count += _open_topics(writer, names, in_spec, node_name, pset)
         for block in run.blocks(ends=ends):
             k0, n = block.k0, len(block.stamps_ns)
             imu = imu_rows(block.outputs, unmeasured, override)
