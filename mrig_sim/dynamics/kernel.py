@@ -149,6 +149,28 @@ def plan_step(x, cache, coef, max_step, dt, rate, rate_end, max_substeps, rho_fl
     return count, h, skipped
 
 
+@numba.njit(cache=True, fastmath=False, inline="always")
+def _noise_increment(y0, y1, y2, y3, i, thermal, z, sc, mult, dws, gcoef):
+    """Sub-step ``i``'s noise after the deterministic RK4 stage (open loop and controlled alike):
+    the additive thermal increment w_j = sum_k z_k (B^T sqrt h)_kj, then the Stratonovich
+    voltage noise by Heun (docs/model.md 11 and 13)."""
+    if thermal:
+        w0 = z[i, 0] * sc[0, 0] + z[i, 1] * sc[1, 0] + z[i, 2] * sc[2, 0] + z[i, 3] * sc[3, 0]
+        w1 = z[i, 0] * sc[0, 1] + z[i, 1] * sc[1, 1] + z[i, 2] * sc[2, 1] + z[i, 3] * sc[3, 1]
+        w2 = z[i, 0] * sc[0, 2] + z[i, 1] * sc[1, 2] + z[i, 2] * sc[2, 2] + z[i, 3] * sc[3, 2]
+        w3 = z[i, 0] * sc[0, 3] + z[i, 1] * sc[1, 3] + z[i, 2] * sc[2, 3] + z[i, 3] * sc[3, 3]
+        y0, y1, y2, y3 = y0 + w0, y1 + w1, y2 + w2, y3 + w3
+    if mult:
+        dw = dws[i]
+        a0, a1, a2, a3 = flow_rhs(y0, y1, y2, y3, 0.0, gcoef)
+        b0, b1, b2, b3 = flow_rhs(y0 + a0 * dw, y1 + a1 * dw, y2 + a2 * dw, y3 + a3 * dw,
+                                  0.0, gcoef)
+        hd = 0.5 * dw
+        y0, y1 = y0 + hd * (a0 + b0), y1 + hd * (a1 + b1)
+        y2, y3 = y2 + hd * (a2 + b2), y3 + hd * (a3 + b3)
+    return y0, y1, y2, y3
+
+
 @numba.njit(cache=True, fastmath=False)
 def run_substeps(x, cache, counters, coef, gcoef, count, h, skipped, dt, rate, rate_end,
                  diff_t, z, dws):
@@ -169,20 +191,7 @@ def run_substeps(x, cache, counters, coef, gcoef, count, h, skipped, dt, rate, r
         rm = r0 + slope * 0.5 * h
         r1 = r0 + slope * h
         y0, y1, y2, y3 = _rk4(x0, x1, x2, x3, h, r0, rm, r1, coef)
-        if thermal:          # additive SDE increment: w_j = sum_k z_k (B^T sqrt h)_kj
-            w0 = z[i, 0] * sc[0, 0] + z[i, 1] * sc[1, 0] + z[i, 2] * sc[2, 0] + z[i, 3] * sc[3, 0]
-            w1 = z[i, 0] * sc[0, 1] + z[i, 1] * sc[1, 1] + z[i, 2] * sc[2, 1] + z[i, 3] * sc[3, 1]
-            w2 = z[i, 0] * sc[0, 2] + z[i, 1] * sc[1, 2] + z[i, 2] * sc[2, 2] + z[i, 3] * sc[3, 2]
-            w3 = z[i, 0] * sc[0, 3] + z[i, 1] * sc[1, 3] + z[i, 2] * sc[2, 3] + z[i, 3] * sc[3, 3]
-            y0, y1, y2, y3 = y0 + w0, y1 + w1, y2 + w2, y3 + w3
-        if mult:             # Stratonovich voltage noise, Heun
-            dw = dws[i]
-            a0, a1, a2, a3 = flow_rhs(y0, y1, y2, y3, 0.0, gcoef)
-            b0, b1, b2, b3 = flow_rhs(y0 + a0 * dw, y1 + a1 * dw, y2 + a2 * dw, y3 + a3 * dw,
-                                      0.0, gcoef)
-            hd = 0.5 * dw
-            y0, y1 = y0 + hd * (a0 + b0), y1 + hd * (a1 + b1)
-            y2, y3 = y2 + hd * (a2 + b2), y3 + hd * (a3 + b3)
+        y0, y1, y2, y3 = _noise_increment(y0, y1, y2, y3, i, thermal, z, sc, mult, dws, gcoef)
         # rim maximum r = |A| + |B| >= 1: contact (also NaN)
         if not (math.hypot(y0 + y3, y2 - y1) + math.hypot(y0 - y3, y2 + y1) < 2.0):
             at_gap = True
@@ -265,20 +274,7 @@ def run_controlled_substeps(x, loop, cache, counters, coef, law, gcoef, count, h
     for i in range(count):
         _rk4_controlled(y, h, rate + slope * (i * h), slope, coef, law, work)
         y0, y1, y2, y3 = yn[0], yn[1], yn[2], yn[3]
-        if thermal:          # additive SDE increment: w_j = sum_k z_k (B^T sqrt h)_kj
-            w0 = z[i, 0] * sc[0, 0] + z[i, 1] * sc[1, 0] + z[i, 2] * sc[2, 0] + z[i, 3] * sc[3, 0]
-            w1 = z[i, 0] * sc[0, 1] + z[i, 1] * sc[1, 1] + z[i, 2] * sc[2, 1] + z[i, 3] * sc[3, 1]
-            w2 = z[i, 0] * sc[0, 2] + z[i, 1] * sc[1, 2] + z[i, 2] * sc[2, 2] + z[i, 3] * sc[3, 2]
-            w3 = z[i, 0] * sc[0, 3] + z[i, 1] * sc[1, 3] + z[i, 2] * sc[2, 3] + z[i, 3] * sc[3, 3]
-            y0, y1, y2, y3 = y0 + w0, y1 + w1, y2 + w2, y3 + w3
-        if mult:             # Stratonovich voltage noise, Heun
-            dw = dws[i]
-            a0, a1, a2, a3 = flow_rhs(y0, y1, y2, y3, 0.0, gcoef)
-            b0, b1, b2, b3 = flow_rhs(y0 + a0 * dw, y1 + a1 * dw, y2 + a2 * dw, y3 + a3 * dw,
-                                      0.0, gcoef)
-            hd = 0.5 * dw
-            y0, y1 = y0 + hd * (a0 + b0), y1 + hd * (a1 + b1)
-            y2, y3 = y2 + hd * (a2 + b2), y3 + hd * (a3 + b3)
+        y0, y1, y2, y3 = _noise_increment(y0, y1, y2, y3, i, thermal, z, sc, mult, dws, gcoef)
         # one test for all components, summed as the reference does (y0 + .. + y3 + sum(loop))
         loop_sum = 0.0
         for j in range(4, n):
