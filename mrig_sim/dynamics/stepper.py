@@ -118,6 +118,18 @@ def kernel_unsupported(flow: SlowFlow) -> str | None:
     return None
 
 
+def _counter(index: int, cast, doc: str) -> property:
+    """A property over ``self._counters[index]`` (the array the kernel updates in place)."""
+
+    def get(self):
+        return cast(self._counters[index])
+
+    def set_(self, value) -> None:
+        self._counters[index] = value
+
+    return property(get, set_, doc=doc)
+
+
 class SlowFlowStepper:
     """Deterministic fixed-step RK4 integrator of the slow flow (see module docstring)."""
 
@@ -160,41 +172,10 @@ class SlowFlowStepper:
     def _loop(self, value) -> None:
         self._la[:] = value
 
-    @property
-    def time(self) -> float:
-        """Simulated time [s]."""
-        return float(self._counters[0])
-
-    @time.setter
-    def time(self, value: float) -> None:
-        self._counters[0] = value
-
-    @property
-    def substeps(self) -> int:
-        """RK4 sub-steps integrated so far."""
-        return int(self._counters[1])
-
-    @substeps.setter
-    def substeps(self, value: int) -> None:
-        self._counters[1] = value
-
-    @property
-    def overruns(self) -> int:
-        """Steps cut short by max_substeps."""
-        return int(self._counters[2])
-
-    @overruns.setter
-    def overruns(self, value: int) -> None:
-        self._counters[2] = value
-
-    @property
-    def skipped_time(self) -> float:
-        """Seconds of the cut steps that were not integrated [s]."""
-        return float(self._counters[3])
-
-    @skipped_time.setter
-    def skipped_time(self, value: float) -> None:
-        self._counters[3] = value
+    time = _counter(0, float, "Simulated time [s].")
+    substeps = _counter(1, int, "RK4 sub-steps integrated so far.")
+    overruns = _counter(2, int, "Steps cut short by max_substeps.")
+    skipped_time = _counter(3, float, "Seconds of the cut steps that were not integrated [s].")
 
     @property
     def status(self) -> str:
