@@ -82,17 +82,21 @@ def test_rate_input_type_switches_with_two_publishers(tmp_path):
 
         thread = threading.Thread(target=pump, daemon=True)
         thread.start()
-        followed = 0
+        followed, slowest = 0, 0.0
         try:
             for i in range(40):
                 kind, want = (("twist_stamped", -0.3) if i % 2 == 0
                               else ("vector3_stamped", 0.5))
                 res = probe.set({"rate_input.type": kind})
                 assert res[0].successful, res[0].reason
-                # follow: the published true rate becomes the selected publisher's value
+                # follow: the published true rate becomes the selected publisher's value; the
+                # switch makes a new subscription, which the publisher must discover first
+                # (asynchronous; one of 40 took > 3 s in a CI run), hence 10 s
+                t0 = time.monotonic()
                 ok = probe.wait_until(
                     lambda want=want: (m := probe.last("rate")) is not None
-                    and abs(m.vector.x - want) < 1e-12, 3.0)
+                    and abs(m.vector.x - want) < 1e-12, 10.0)
+                slowest = max(slowest, time.monotonic() - t0)
                 followed += ok
                 assert run.proc.alive(), run.output()
                 time.sleep(0.02 * (i % 5))      # switch at different phases of the stream
@@ -104,7 +108,8 @@ def test_rate_input_type_switches_with_two_publishers(tmp_path):
         assert followed == 40
         _, _, kv = probe.wait_diagnostics(lambda lv, m, kv: "input ignored after a type change"
                                           in kv, 5.0)
-        print(f"40 switches followed; {kv['input ignored after a type change']} queued "
+        print(f"40 switches followed (slowest {slowest:.2f} s); "
+              f"{kv['input ignored after a type change']} queued "
               f"messages of the old type ignored")
         assert "Traceback" not in run.output()
         assert run.proc.stop() == 0
